@@ -1,0 +1,20 @@
+"""stimroll's reduced-order rod model and the shared scene definition.
+
+`rodmodel.scene` and `rodmodel.stimulus` define the physics of a scene for both models;
+importing them (or this package) does not import JAX. The rod model itself is
+`rodmodel.simulate(scene)`.
+"""
+
+__version__ = "0.1.0"
+
+
+def simulate(scene, progress=False):
+    """Run `scene` (a Scene) with the rod model; see rodmodel.simulate.simulate."""
+    from .simulate import simulate as _simulate
+
+    return _simulate(scene, progress=progress)
+
+
+from .scene import Scene, SceneError, builtin_scene, catalogue, load_scene  # noqa: E402
+
+__all__ = ["Scene", "SceneError", "builtin_scene", "catalogue", "load_scene", "simulate"]

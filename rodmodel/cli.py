@@ -1,0 +1,127 @@
+"""`stimroll` command line: list, show and run scenes.
+
+    stimroll scenes                      list the built-in scenes
+    stimroll show NAME                   print a scene as TOML (to copy and edit)
+    stimroll run NAME|FILE [--out DIR] [--set key=value ...] [--quiet]
+    stimroll fem NAME|FILE ...           the 3D reference (fem3d)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tomllib
+from pathlib import Path
+
+from .scene import SceneError, catalogue, load_scene, scene_to_toml, with_updates
+
+
+def parse_sets(items: list[str]) -> dict:
+    """["rod.length=8 mm", "rod_model.n_elements=40"] -> {key: value} (TOML values or
+    plain strings such as '8 mm')."""
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise SceneError(f"--set {item!r}: expected key=value, e.g. rod.length='8 mm'")
+        key, raw = item.split("=", 1)
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw.strip()
+        out[key.strip()] = value
+    return out
+
+
+def _scene(args):
+    scene = load_scene(args.scene)
+    return with_updates(scene, parse_sets(args.set)) if args.set else scene
+
+
+def cmd_scenes(args) -> int:
+    cat = catalogue()
+    width = max(len(n) for n in cat)
+    for name, desc in cat.items():
+        print(f"{name:<{width}}  {desc}")
+    return 0
+
+
+def cmd_show(args) -> int:
+    print(scene_to_toml(_scene(args)), end="")
+    return 0
+
+
+def cmd_run(args) -> int:
+    _enable_compilation_cache()
+    from .output import print_summary, write_run
+    from .simulate import SimulationError, simulate
+
+    scene = _scene(args)
+    out = Path(args.out or Path("runs") / scene.name)
+    try:
+        result = simulate(scene, progress=not args.quiet)
+    except SimulationError as err:
+        write_run(err.result, out)
+        print(f"error: {err}\n(the trajectory up to the last good state is in {out})",
+              file=sys.stderr)
+        return 2
+    write_run(result, out)
+    print_summary(result, out)
+    return 0
+
+
+def cmd_fem(args) -> int:
+    try:
+        from fem3d.cli import run as fem_run
+    except ImportError as exc:
+        print(f"error: the 3D model is not available in this build ({exc})", file=sys.stderr)
+        return 2
+    return fem_run(args)
+
+
+def _enable_compilation_cache() -> None:
+    """Keep compiled solvers between runs (the first run of a scene structure compiles
+    for tens of seconds). Off with STIMROLL_NO_CACHE=1."""
+    if os.environ.get("STIMROLL_NO_CACHE"):
+        return
+    import jax
+
+    cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "stimroll" / "jax"
+    jax.config.update("jax_compilation_cache_dir", str(cache))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="stimroll", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="command", required=True)
+    sub.add_parser("scenes", help="list the built-in scenes").set_defaults(fn=cmd_scenes)
+    for name, fn, hlp in [("show", cmd_show, "print a scene as TOML"),
+                          ("run", cmd_run, "run a scene with the rod model"),
+                          ("fem", cmd_fem, "run a scene with the 3D FE reference")]:
+        p = sub.add_parser(name, help=hlp)
+        p.add_argument("scene", help="built-in scene name or a .toml scene file")
+        p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                       help="override a scene field, e.g. --set rod.length='8 mm' "
+                            "--set light.angle='30 deg'")
+        if name != "show":
+            p.add_argument("--out", help="run directory (default runs/SCENE)")
+            p.add_argument("--quiet", action="store_true", help="no progress bar")
+        if name == "fem":
+            p.add_argument("--mesh", help="mesh preset: coarse, medium, fine")
+            p.add_argument("--resume", action="store_true", help="continue from checkpoints")
+        p.set_defaults(fn=fn)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.fn(args)
+    except SceneError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

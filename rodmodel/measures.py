@@ -1,0 +1,106 @@
+"""The figures everyone reads, computed the same way for both models (numpy only).
+
+Inputs are a time series of centreline points (the rod's nodes, or the 3D mesh's
+section centres). Velocities are measured in the ground plane:
+- mean rolling velocity: CM displacement on the ground / duration (the paper's measure);
+- steady velocity: slope of the ground-projected CM path over the last window, signed
+  along the rolling direction (the direction of the total displacement);
+- heading change: rotation of the ground-projected chord (end to end) about the normal;
+- radius of curvature: circle through the ground-projected centreline (least squares),
+  and the 3D radius from the mean bending curvature of the centreline.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .scene import Scene, ground_frame
+
+
+def ground_coordinates(points: np.ndarray, scene: Scene) -> np.ndarray:
+    """(..., 3) lab points -> (..., 2) coordinates in the ground plane (along, across)."""
+    ex, ey, _ = (np.array(v) for v in ground_frame(scene.ground))
+    return np.stack([points @ ex, points @ ey], axis=-1)
+
+
+def slope(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Least-squares slope dy/dt; t (n,), y (n, ...)."""
+    tc = t - t.mean()
+    return np.tensordot(tc, y - y.mean(axis=0), axes=(0, 0)) / max(float(tc @ tc), 1e-300)
+
+
+def circle_radius(xy: np.ndarray) -> float:
+    """Radius of the least-squares circle through planar points (n, 2); inf if straight."""
+    x, y = xy[:, 0] - xy[:, 0].mean(), xy[:, 1] - xy[:, 1].mean()
+    A = np.stack([x, y, np.ones_like(x)], axis=1)
+    b = x**2 + y**2
+    (a0, b0, c0), *_ = np.linalg.lstsq(A, b, rcond=None)
+    r2 = c0 + (a0**2 + b0**2) / 4
+    span = float(np.ptp(np.hypot(x, y))) + 1e-300
+    r = math.sqrt(max(r2, 0.0))
+    return math.inf if r > 1e4 * span else r
+
+
+def curvature_radius_3d(pts: np.ndarray) -> float:
+    """1 / mean discrete curvature of a 3D polyline (n, 3); inf if straight."""
+    e = np.diff(pts, axis=0)
+    t = e / np.linalg.norm(e, axis=1, keepdims=True)
+    ds = 0.5 * (np.linalg.norm(e[1:], axis=1) + np.linalg.norm(e[:-1], axis=1))
+    ang = np.arccos(np.clip(np.sum(t[1:] * t[:-1], axis=1), -1.0, 1.0))
+    k = float(np.sum(ang) / np.sum(ds))
+    return math.inf if k < 1e-12 else 1.0 / k
+
+
+def rolling_measures(t: np.ndarray, centreline: np.ndarray, scene: Scene,
+                     window: float | None = None, spin: np.ndarray | None = None) -> dict:
+    """The summary figures of a run.
+
+    t: (n,) s; centreline: (n, M, 3) lab points along the rod (equal arc-length spacing);
+    spin: optional (n,) angular velocity about the rod axis (rad/s).
+    Returns SI values (m/s, rad, m) in a flat dict.
+    """
+    window = scene.run.steady_window if window is None else window
+    cm = centreline.mean(axis=1)
+    g = ground_coordinates(cm, scene)
+    disp = g[-1] - g[0]
+    duration = float(t[-1] - t[0])
+    dist = float(np.linalg.norm(disp))
+    direction = disp / dist if dist > 0 else np.array([0.0, 1.0])
+    sel = t >= t[-1] - window
+    if sel.sum() < 3:
+        sel = np.arange(len(t)) >= len(t) - 3
+    vel = slope(t[sel], g[sel]) if sel.sum() >= 2 else np.zeros(2)
+    chord0 = ground_coordinates(centreline[0, -1] - centreline[0, 0], scene)
+    chord1 = ground_coordinates(centreline[-1, -1] - centreline[-1, 0], scene)
+    heading = math.atan2(chord0[0] * chord1[1] - chord0[1] * chord1[0], chord0 @ chord1)
+    out = {
+        "duration": duration,
+        "mean_velocity": dist / duration if duration > 0 else 0.0,
+        "displacement": disp.tolist(),
+        "rolling_direction": direction.tolist(),
+        "rolling_direction_angle": math.atan2(direction[1], direction[0]),
+        "steady_velocity": float(vel @ direction),
+        "steady_velocity_vector": vel.tolist(),
+        "heading_change": heading,
+        "ground_radius_of_curvature": circle_radius(ground_coordinates(centreline[-1], scene)),
+        "radius_of_curvature": curvature_radius_3d(centreline[-1]),
+    }
+    if spin is not None:
+        out["spin_rate"] = float(np.mean(spin[sel]))
+    return out
+
+
+def steady_change(t: np.ndarray, centreline: np.ndarray, scene: Scene) -> float:
+    """Relative change of the ground velocity between the last two windows (inf if the
+    record is shorter than two windows). Used to stop a run once rolling is steady."""
+    w = scene.run.steady_window
+    if t[-1] - t[0] < 2 * w:
+        return math.inf
+    g = ground_coordinates(centreline.mean(axis=1), scene)
+    a = (t >= t[-1] - 2 * w) & (t < t[-1] - w)
+    b = t >= t[-1] - w
+    va, vb = slope(t[a], g[a]), slope(t[b], g[b])
+    scale = max(float(np.linalg.norm(vb)), 1e-3 * scene.rod.radius / w)
+    return float(np.linalg.norm(vb - va)) / scale

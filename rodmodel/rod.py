@@ -1,0 +1,299 @@
+"""Discrete Cosserat rod with eigenstrain, Kelvin–Voigt damping, gravity and ground.
+
+N elements with frames R_i (unit quaternions q_i) and N+1 nodes x_i. Strains in the
+material frame, with rest length l0 = L/N:
+
+    shear/stretch  sigma_i = R_i^T (x_{i+1} - x_i) / l0 - e3          (N, 3)
+    bend/twist     kappa_j = log(R_j^T R_{j+1}) / l0                  (N-1, 3)
+
+and the linear law around the eigenstrain (paper eq. 2) with Kelvin–Voigt damping on
+the rate of the total strain:
+
+    n = S (sigma - sigma*) + beta S dsigma/dt,   m = B (kappa - kappa*) + beta B dkappa/dt
+
+S = diag(k G A, k G A, E A), B = diag(E I, E I, G J). The internal forces and couples
+are the virtual work of these stresses, -(d strain / d config)^T l0 (n, m), obtained
+with one JVP (strain rates) and one VJP (the transpose) of the strain map; the
+eigenstrain (sigma*, kappa*) enters as a given field, not through the variation, which
+is what lets the lab-fixed stimulus drive the rolling (it is not a potential force).
+
+State (scaled, see `Scales`): an (N+1, W) array, one block row per node i holding
+[x_i (3), v_i (3), q_i (4), omega_i (3)] and, with a response time, the lagged
+eigenstrain [kappa*_1, kappa*_2, eps*_mean] of element i; row N carries node N and an
+inert padding element. Neighbouring rows only couple to neighbours, so the Jacobian is
+block tridiagonal (see integrate.BlockTridiagonal).
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import rotations as rot
+from .contact import ground_contact
+from .scene import Scene, ground_frame
+from .stimulus import SectionTable, SourceArrays, section_eigenstrain, section_table, source_arrays
+
+jax.config.update("jax_enable_x64", True)
+
+X, V, Q, W, LAG = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13), slice(13, 16)
+
+
+class RodParams(eqx.Module):
+    """Everything the vector field needs, as arrays (SI). Static fields fix the structure
+    (what physics is compiled in); the arrays may be batched with vmap for maps."""
+
+    n: int = eqx.field(static=True)
+    n_sources: int = eqx.field(static=True)
+    has_ground: bool = eqx.field(static=True)
+    has_friction: bool = eqx.field(static=True)
+    has_damping: bool = eqx.field(static=True)
+    has_lag: bool = eqx.field(static=True)
+    n_push: int = eqx.field(static=True)
+
+    l0: jax.Array
+    radius: jax.Array
+    S: jax.Array  # (3,) shear/stretch stiffness (N)
+    B: jax.Array  # (3,) bend/twist stiffness (N m^2)
+    beta: jax.Array  # Kelvin–Voigt time (s)
+    node_mass: jax.Array  # (N+1,)
+    body_inertia: jax.Array  # (3,) per element (kg m^2)
+    gravity: jax.Array  # (3,) lab (m/s^2)
+    normal: jax.Array  # (3,) ground normal
+    mu: jax.Array
+    k_contact: jax.Array  # N/m per element
+    c_contact: jax.Array  # N s/m per element
+    smooth: jax.Array  # penetration smoothing length (m)
+    v_slip: jax.Array  # friction regularisation speed (m/s)
+    tau_r: jax.Array
+    src_direction: jax.Array
+    src_amplitude: jax.Array
+    src_depth: jax.Array
+    src_lit: jax.Array  # (K, N) lit fraction per element
+    src_schedule_t: jax.Array
+    src_schedule_f: jax.Array
+    table_z: jax.Array
+    table_m: jax.Array
+    table_c: jax.Array
+    push_start: jax.Array  # (P,)
+    push_end: jax.Array
+    push_accel: jax.Array  # (P, 3) lab
+    x_scale: jax.Array  # m
+    t_scale: jax.Array  # s
+
+    @property
+    def width(self) -> int:
+        return 16 if self.has_lag else 13
+
+    def sources(self) -> SourceArrays:
+        return SourceArrays(self.src_direction, self.src_amplitude, self.src_depth,
+                            jnp.zeros((self.n_sources, 2)), self.src_schedule_t,
+                            self.src_schedule_f)
+
+    def table(self) -> SectionTable:
+        return SectionTable(self.table_z, self.table_m, self.table_c)
+
+
+def reference_time(scene: Scene) -> float:
+    """Time scale of the scene: the fall time sqrt(R/g) over one radius if there is
+    gravity, else the fundamental bending period of the free rod."""
+    r = scene.rod
+    t_bend = r.length**2 * math.sqrt(r.density * r.area / (r.youngs_modulus * r.second_moment))
+    if scene.ground.gravity > 0:
+        return min(math.sqrt(r.radius / scene.ground.gravity), t_bend)
+    return t_bend
+
+
+def make_params(scene: Scene) -> RodParams:
+    r, m = scene.rod, scene.rod_model
+    N = m.n_elements
+    l0 = r.length / N
+    A, I = r.area, r.second_moment
+    G, E, nu = r.shear_modulus, r.youngs_modulus, r.poisson_ratio
+    k_shear = 6 * (1 + nu) / (7 + 6 * nu)  # Cowper, solid circle
+    node_mass = np.full(N + 1, r.density * A * l0)
+    node_mass[[0, -1]] *= 0.5
+    ex, ey, n = (np.array(v) for v in ground_frame(scene.ground))
+    g_vec = np.array([0.0, 0.0, -scene.ground.gravity])
+    # contact penalty from the rod's own weight per element: it sinks by
+    # contact_penetration * R under its weight (gravity or, without it, a bending scale)
+    g_eff = max(scene.ground.gravity, E * I / (r.density * A * r.length**3))
+    w_e = r.density * A * l0 * g_eff
+    delta = m.contact_penetration * r.radius
+    k_c = w_e / delta
+    c_c = 2 * 0.3 * math.sqrt(k_c * r.density * A * l0)
+    t_ref = reference_time(scene)
+    src = source_arrays(scene)
+    s_edges = np.linspace(0.0, 1.0, N + 1)
+    from .stimulus import mask_fraction
+
+    lit = mask_fraction(s_edges[:-1], s_edges[1:], src.mask) if src.count else np.zeros((0, N))
+    z_max = max([d / r.radius for d in src.depth], default=1.0)
+    table = section_table(z_max)
+    push_acc = []
+    for p in scene.push:
+        dv = p.delta_v[0] * ex + p.delta_v[1] * ey + p.delta_v[2] * n
+        push_acc.append(dv / p.duration)
+    f = lambda a: jnp.asarray(a, dtype=jnp.float64)  # noqa: E731
+    return RodParams(
+        n=N, n_sources=src.count, has_ground=scene.ground.enabled,
+        has_friction=scene.ground.enabled and scene.ground.friction > 0,
+        has_damping=scene.damping.time > 0, has_lag=r.response_time > 0,
+        n_push=len(scene.push),
+        l0=f(l0), radius=f(r.radius),
+        S=f([k_shear * G * A, k_shear * G * A, E * A]),
+        B=f([E * I, E * I, G * 2 * I]),
+        beta=f(scene.damping.time), node_mass=f(node_mass),
+        body_inertia=f(r.density * l0 * np.array([I, I, 2 * I])),
+        gravity=f(g_vec), normal=f(n), mu=f(scene.ground.friction),
+        k_contact=f(k_c), c_contact=f(c_c), smooth=f(0.1 * delta),
+        v_slip=f(m.slip_speed * r.radius / t_ref), tau_r=f(r.response_time),
+        src_direction=f(src.direction), src_amplitude=f(src.amplitude),
+        src_depth=f(src.depth), src_lit=f(lit), src_schedule_t=f(src.schedule_t),
+        src_schedule_f=f(src.schedule_f), table_z=f(table.z), table_m=f(table.mean),
+        table_c=f(table.curvature),
+        push_start=f([p.start for p in scene.push]),
+        push_end=f([p.start + p.duration for p in scene.push]),
+        push_accel=f(np.array(push_acc).reshape(-1, 3)),
+        x_scale=f(r.radius), t_scale=f(t_ref),
+    )
+
+
+# --------------------------------------------------------------------------- state
+def initial_state(scene: Scene, p: RodParams) -> jax.Array:
+    """Straight rod along x on the ground (or at the origin without ground), at rest."""
+    N = p.n
+    ex, ey, n = (np.array(v) for v in ground_frame(scene.ground))
+    s = np.linspace(-0.5, 0.5, N + 1) * scene.rod.length
+    lift = scene.rod.radius * n if scene.ground.enabled else 0.0
+    x = s[:, None] * ex[None, :] + lift
+    frame = np.stack([ey, n, ex], axis=1)  # columns d1 (across), d2 (normal), d3 (axis)
+    q = rot.from_matrix(frame)
+    y = np.zeros((N + 1, p.width))
+    y[:, X] = x
+    y[:, Q] = q
+    return to_scaled(jnp.asarray(y), p)
+
+
+def _unit_scales(p: RodParams) -> jax.Array:
+    """Per-column factor: SI value = scaled value * factor."""
+    L, T = p.x_scale, p.t_scale
+    cols = [L] * 3 + [L / T] * 3 + [1.0] * 4 + [1.0 / T] * 3
+    if p.has_lag:
+        cols += [1.0 / L, 1.0 / L, 1.0]
+    return jnp.stack([jnp.asarray(c, dtype=jnp.float64) for c in cols])
+
+
+def to_scaled(y, p):
+    return y / _unit_scales(p)
+
+
+def to_si(y, p):
+    return y * _unit_scales(p)
+
+
+# --------------------------------------------------------------------------- mechanics
+def strains(x, q, phi, p: RodParams):
+    """(sigma (N,3), kappa (N-1,3)) of nodes x (N+1,3) and frames q (N,4) varied by the
+    body rotation vectors phi (N,3) (phi = 0: the configuration itself)."""
+    qv = rot.multiply(q, rot.small_rotation(phi))
+    R = rot.to_matrix(qv)
+    e = (x[1:] - x[:-1]) / p.l0
+    sigma = jnp.einsum("nij,ni->nj", R, e) - jnp.array([0.0, 0.0, 1.0])
+    rel = rot.multiply(rot.conjugate(qv[:-1]), qv[1:])
+    kappa = rot.log(rel) / p.l0
+    return sigma, kappa
+
+
+def eigenstrain_field(t, R, p: RodParams):
+    """Stimulus field per element: (mean axial eps* (N,), kappa* body (N,3))."""
+    if p.n_sources == 0:
+        return jnp.zeros(p.n), jnp.zeros((p.n, 3))
+    mean, a = section_eigenstrain(R, t, p.sources(), p.src_lit, p.table(), p.radius, jnp)
+    # angular eigen-strain e3 x a turns the axis toward a (the centre of curvature)
+    kstar = jnp.stack([-a[:, 1], a[:, 0], jnp.zeros(p.n)], axis=-1)
+    return mean, kstar
+
+
+def internal_loads(x, v, q, w, mean_eps, kstar, p: RodParams):
+    """Elastic + viscous nodal forces (N+1,3) lab and element couples (N,3) body."""
+    zero = jnp.zeros((p.n, 3))
+    fn = lambda xx, ph: strains(xx, q, ph, p)  # noqa: E731
+    if p.has_damping:
+        (sig, kap), (dsig, dkap) = jax.jvp(fn, (x, zero), (v, w))
+    else:
+        sig, kap = fn(x, zero)
+        dsig, dkap = jnp.zeros_like(sig), jnp.zeros_like(kap)
+    sig_star = jnp.zeros_like(sig).at[:, 2].set(mean_eps)
+    kap_star = 0.5 * (kstar[:-1] + kstar[1:])  # at the interior nodes
+    n_stress = p.S * (sig - sig_star + p.beta * dsig)
+    m_stress = p.B * (kap - kap_star + p.beta * dkap)
+    _, vjp = jax.vjp(fn, x, zero)
+    gx, gphi = vjp((p.l0 * n_stress, p.l0 * m_stress))
+    return -gx, -gphi
+
+
+def push_acceleration(t, p: RodParams):
+    if p.n_push == 0:
+        return jnp.zeros(3)
+    on = (t >= p.push_start) & (t < p.push_end)
+    return jnp.sum(jnp.where(on[:, None], p.push_accel, 0.0), axis=0)
+
+
+def vector_field(t_s, y_s, p: RodParams):
+    """d(state)/dt in scaled units (diffrax signature f(t, y, args))."""
+    t = t_s * p.t_scale
+    y = to_si(y_s, p)
+    N = p.n
+    x, v = y[:, X], y[:, V]
+    q_raw, w = y[:N, Q], y[:N, W]
+    qn = rot.normalize(q_raw)
+    R = rot.to_matrix(qn)
+
+    mean_f, kstar_f = eigenstrain_field(t, R, p)
+    if p.has_lag:
+        lag = y[:N, LAG]
+        kstar = jnp.stack([lag[:, 0], lag[:, 1], jnp.zeros(N)], axis=-1)
+        mean = lag[:, 2]
+    else:
+        kstar, mean = kstar_f, mean_f
+
+    force, couple = internal_loads(x, v, qn, w, mean, kstar, p)
+    force = force + p.node_mass[:, None] * (p.gravity + push_acceleration(t, p))
+    if p.has_ground:
+        fc, cc = ground_contact(x, v, R, w, p)
+        force = force + fc
+        couple = couple + cc
+    J = p.body_inertia
+    dv = force / p.node_mass[:, None]
+    dw = (couple - jnp.cross(w, J * w)) / J
+    # quaternion kinematics, with a restoring term that keeps |q| = 1
+    dq = 0.5 * rot.multiply(q_raw, jnp.concatenate([jnp.zeros((N, 1)), w], axis=-1))
+    dq = dq + (1.0 - jnp.sum(q_raw**2, axis=-1, keepdims=True)) * q_raw / p.t_scale
+
+    dy = jnp.zeros_like(y)
+    dy = dy.at[:, X].set(v).at[:, V].set(dv).at[:N, Q].set(dq).at[:N, W].set(dw)
+    if p.has_lag:
+        target = jnp.stack([kstar_f[:, 0], kstar_f[:, 1], mean_f], axis=-1)
+        dy = dy.at[:N, LAG].set((target - y[:N, LAG]) / p.tau_r)
+    return to_scaled(dy, p) * p.t_scale
+
+
+# --------------------------------------------------------------------------- diagnostics
+def energies(t, y_s, p: RodParams):
+    """(kinetic, elastic w.r.t. the eigenstrain field at time t (s), gravitational), J."""
+    y = to_si(y_s, p)
+    N = p.n
+    x, v, q, w = y[:, X], y[:, V], rot.normalize(y[:N, Q]), y[:N, W]
+    kin = 0.5 * jnp.sum(p.node_mass * jnp.sum(v**2, -1)) + 0.5 * jnp.sum(p.body_inertia * w**2)
+    sig, kap = strains(x, q, jnp.zeros((N, 3)), p)
+    mean, kstar = eigenstrain_field(t, rot.to_matrix(q), p)
+    sig = sig.at[:, 2].add(-mean)
+    kap = kap - 0.5 * (kstar[:-1] + kstar[1:])
+    ela = 0.5 * p.l0 * (jnp.sum(p.S * sig**2) + jnp.sum(p.B * kap**2))
+    grav = -jnp.sum(p.node_mass * (x @ p.gravity))
+    return kin, ela, grav

@@ -1,0 +1,68 @@
+"""The locomotion modes of the paper's catalogue go the way DESIGN.md says (rod model,
+coarse settings: 16 elements, short runs)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rodmodel import simulate
+from rodmodel.scene import builtin_scene, with_updates
+
+FAST = {"rod_model.n_elements": 16, "run.stop_when_steady": False}
+
+
+def run(name, **updates):
+    return simulate(with_updates(builtin_scene(name), {**FAST, **updates}))
+
+
+@pytest.fixture(scope="module")
+def light60():
+    return run("light-angle", **{"run.duration": "0.8 s"})
+
+
+def test_rolls_toward_the_light(light60):
+    m = light60.measures
+    # light comes from +y: the rod rolls toward +y (its concave side faces the light)
+    assert m["rolling_direction"][1] > 0.99
+    assert m["steady_velocity"] > 0
+    x = light60.x[-1]
+    assert x[[0, -1], 1].mean() > x[len(x) // 2, 1]  # concave toward +y
+
+
+def test_light_from_above_does_not_self_start(light60):
+    r90 = run("light-angle", **{"run.duration": "0.8 s", "light.angle": "90 deg"})
+    assert abs(r90.measures["steady_velocity"]) < 0.01 * light60.measures["steady_velocity"]
+
+
+def test_climbs_the_slope():
+    r = run("phototropic-incline", **{"run.duration": "0.8 s"})
+    d = r.measures["displacement"]
+    assert d[1] > 0 and r.measures["steady_velocity"] > 0  # +y is uphill
+
+
+def test_partial_light_steers():
+    full = run("phototropic-flat", **{"run.duration": "0.8 s"})
+    part = run("steering", **{"run.duration": "0.8 s"})
+    assert abs(full.measures["heading_change"]) < math.radians(0.5)
+    # the lit 2/3 (from the -x end) rolls, the dark third lags: it turns clockwise seen
+    # from above (negative heading change), as in the paper's Fig. 6
+    assert part.measures["heading_change"] < -math.radians(2)
+
+
+def test_heat_below_after_push_rolls_toward_the_convex_side():
+    r = run("heat-push", **{"run.duration": "1.5 s"})
+    assert r.measures["displacement"][1] > 0  # pushed toward +y, keeps rolling there
+    assert r.measures["steady_velocity"] > 0
+    # convex side leads: the middle of the rod is ahead (+y) of its ends
+    x = r.x[-1]
+    assert x[len(x) // 2, 1] > x[[0, -1], 1].mean()
+
+
+def test_backward_rolling_reverses():
+    r = run("backward-rolling", **{"run.duration": "4 s"})
+    y = r.x.mean(axis=1)[:, 1]
+    t = r.t
+    v = np.gradient(y, t)
+    assert np.mean(v[(t > 1.0) & (t < 2.0)]) > 0  # heat + push: rolls right (+y)
+    assert np.mean(v[t > 3.2]) < 0  # light from the right + residual heat: rolls left

@@ -1,0 +1,126 @@
+"""Rod model physics against closed forms and conservation laws."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rodmodel import rod
+from rodmodel import rotations as rot
+from rodmodel.scene import (Damping, Ground, Rod, RodModelSettings, Run, Scene, Source)
+from rodmodel.simulate import simulate
+from rodmodel.stimulus import section_factors
+
+
+def _rotation(axis, angle):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
+
+
+def test_free_rod_takes_the_cross_section_eigen_curvature():
+    """No gravity, no ground, small amplitude: the rod relaxes (Kelvin–Voigt) to the
+    uniform curvature c(d/R) |eps| / R of the disk integral, toward the light."""
+    amp = -0.002
+    scene = Scene(
+        rod=Rod(density=1.1e3), damping=Damping(0.02), ground=Ground(enabled=False, gravity=0.0),
+        stimulus=(Source(kind="light", amplitude=amp, elevation=0.0),),
+        run=Run(duration=0.3, output_interval=0.05, stop_when_steady=False),
+        rod_model=RodModelSettings(n_elements=16, rtol=1e-6, atol=1e-8))
+    res = simulate(scene)
+    R = scene.rod.radius
+    expected = section_factors(1.0)[1][0] * abs(amp) / R
+    q = jnp.asarray(res.q[-1])
+    kappa = np.asarray(rot.log(rot.multiply(rot.conjugate(q[:-1]), q[1:]))) / (scene.rod.length / 16)
+    k_mag = np.linalg.norm(kappa, axis=1)
+    assert np.mean(k_mag) == pytest.approx(expected, rel=0.01)
+    assert np.std(k_mag) / np.mean(k_mag) < 0.01
+    # concave toward the light (+y): the ends move to +y relative to the middle
+    x = res.x[-1]
+    assert x[[0, -1], 1].mean() > x[len(x) // 2, 1]
+
+
+def _incline_scene(mu, incline_deg=10.0):
+    return Scene(
+        rod=Rod(length=20e-3, diameter=2e-3, youngs_modulus=1e9, density=1e3),
+        damping=Damping(0.0),
+        ground=Ground(incline=math.radians(incline_deg), friction=mu),
+        run=Run(duration=0.12, output_interval=0.01, stop_when_steady=False),
+        rod_model=RodModelSettings(n_elements=8, rtol=1e-6, atol=1e-8, slip_speed=0.005))
+
+
+def _downhill_acceleration(res, scene):
+    a = scene.ground.incline
+    uphill = np.array([0.0, math.cos(a), math.sin(a)])
+    s = res.x.mean(axis=1) @ uphill
+    sel = res.t >= 0.03  # after the contact has settled
+    return -2.0 * np.polyfit(res.t[sel], s[sel], 2)[0]
+
+
+def test_rolls_without_slip_down_an_incline():
+    scene = _incline_scene(mu=0.5)  # mu >= tan(10 deg)/3 = 0.059
+    res = simulate(scene)
+    a = _downhill_acceleration(res, scene)
+    assert a == pytest.approx(2.0 / 3.0 * 9.81 * math.sin(scene.ground.incline), rel=0.02)
+    # and it rolls: spin rate matches v / R at the end
+    v = np.linalg.norm(np.diff(res.x.mean(axis=1)[-2:], axis=0)) / np.diff(res.t[-2:])[0]
+    assert abs(res.spin[-1]) * scene.rod.radius == pytest.approx(v, rel=0.05)
+
+
+def test_slides_when_friction_is_far_too_small():
+    scene = _incline_scene(mu=0.01)
+    res = simulate(scene)
+    a = _downhill_acceleration(res, scene)
+    al = scene.ground.incline
+    assert a == pytest.approx(9.81 * (math.sin(al) - 0.01 * math.cos(al)), rel=0.02)
+
+
+def test_energy_is_conserved_without_damping_friction_or_stimulus():
+    """A pulse of eigenstrain sets a free rod vibrating; once it is off, kinetic + elastic
+    energy stays constant over many periods (the integrator's dissipation is small)."""
+    scene = Scene(
+        rod=Rod(density=1e6), damping=Damping(0.0), ground=Ground(enabled=False, gravity=0.0),
+        stimulus=(Source(kind="light", amplitude=-0.01, elevation=0.0,
+                         schedule=((0.0, 0.0), (0.02, 1.0), (0.04, 0.0))),),
+        run=Run(duration=1.2, output_interval=0.01, stop_when_steady=False),
+        rod_model=RodModelSettings(n_elements=12, rtol=1e-7, atol=1e-9))
+    res = simulate(scene)
+    p = rod.make_params(scene)
+    ys = np.concatenate([res.x, res.v, np.pad(res.q, ((0, 0), (0, 1), (0, 0))),
+                         np.pad(res.omega, ((0, 0), (0, 1), (0, 0)))], axis=2)
+    ys = rod.to_scaled(jnp.asarray(ys), p)
+    E = np.array([sum(float(e) for e in rod.energies(t, y, p)) for t, y in zip(res.t, ys)])
+    after = res.t > 0.05
+    period = 2 * math.pi / (22.37 / scene.rod.length**2 * math.sqrt(
+        scene.rod.youngs_modulus * scene.rod.second_moment / (scene.rod.density * scene.rod.area)))
+    assert (res.t[-1] - 0.05) / period > 8  # many oscillation periods
+    assert E[after].max() > 0
+    assert np.ptp(E[after]) / E[after].mean() < 0.02
+
+
+def test_vector_field_is_objective():
+    """Rotating the whole scene (state, gravity, ground normal, light) rotates the rates."""
+    scene = Scene(rod=Rod(density=1e6), stimulus=(Source(elevation=1.0),),
+                  rod_model=RodModelSettings(n_elements=8))
+    p = rod.make_params(scene)
+    y = rod.to_si(rod.initial_state(scene, p), p)
+    key = jax.random.PRNGKey(0)
+    y = y.at[:, 0:6].add(1e-5 * jax.random.normal(key, (9, 6)))
+    y = y.at[:8, 10:13].add(jax.random.normal(key, (8, 3)))
+    Rm = _rotation([0.3, -0.5, 0.8], 2.1)
+    qR = jnp.asarray(rot.from_matrix(Rm))
+    yr = y.at[:, 0:3].set(y[:, 0:3] @ Rm.T).at[:, 3:6].set(y[:, 3:6] @ Rm.T)
+    yr = yr.at[:8, 6:10].set(rot.multiply(jnp.broadcast_to(qR, (8, 4)), y[:8, 6:10]))
+    # and a translation within the (rotated) ground plane, which passes through the origin
+    shift = np.cross(Rm @ np.asarray(p.normal), [1.0, 2.0, 3.0]) * 1e-3
+    yr = yr.at[:, 0:3].add(shift)
+    pr = type(p)(**{**{k: getattr(p, k) for k in p.__dataclass_fields__},
+                    "gravity": p.gravity @ Rm.T, "normal": p.normal @ Rm.T,
+                    "src_direction": p.src_direction @ Rm.T})
+    f = rod.to_si(rod.vector_field(0.3, rod.to_scaled(y, p), p), p)
+    fr = rod.to_si(rod.vector_field(0.3, rod.to_scaled(yr, pr), pr), pr)
+    np.testing.assert_allclose(fr[:, 0:3], f[:, 0:3] @ Rm.T, atol=1e-9)
+    np.testing.assert_allclose(fr[:, 3:6], f[:, 3:6] @ Rm.T, rtol=1e-7, atol=1e-9 * np.abs(f[:, 3:6]).max())
+    np.testing.assert_allclose(fr[:8, 10:13], f[:8, 10:13], rtol=1e-7, atol=1e-9 * np.abs(f[:8, 10:13]).max())

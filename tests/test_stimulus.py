@@ -1,0 +1,88 @@
+"""The eigenstrain law and its cross-section reduction, against independent quadrature."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rodmodel.scene import Scene, Source
+from rodmodel.stimulus import (mask_fraction, point_eigenstrain, schedule_factor,
+                               section_eigenstrain, section_factors, section_table,
+                               source_arrays)
+
+
+def polar_disk_moments(z, n=1200):
+    """Independent midpoint quadrature in polar coordinates over the unit disk, source
+    toward +y: depth along the in-plane ray is sqrt(1 - x^2) - y."""
+    r = (np.arange(n) + 0.5) / n
+    th = (np.arange(n) + 0.5) / n * 2 * np.pi
+    R, T = np.meshgrid(r, th, indexing="ij")
+    x, y = R * np.cos(T), R * np.sin(T)
+    f = np.exp(-(np.sqrt(1 - x**2) - y) / z)
+    dA = R / n * (2 * np.pi / n)
+    return (f * dA).sum() / np.pi, (f * y * dA).sum() / (np.pi / 4)
+
+
+@pytest.mark.parametrize("z", [0.05, 0.3, 1.0, 2.0, 10.0])
+def test_section_factors_match_2d_quadrature(z):
+    m, c = section_factors(z)
+    m_ref, c_ref = polar_disk_moments(z)
+    assert m[0] == pytest.approx(m_ref, rel=2e-4)
+    assert c[0] == pytest.approx(c_ref, rel=2e-4)
+
+
+def test_section_factor_limits():
+    m, c = section_factors(np.array([1e-4, 1e4]))
+    assert m[0] == pytest.approx(2e-4 / math.pi, rel=1e-3)  # thin skin: m ~ 2z/pi
+    assert c[0] == pytest.approx(2e-4, rel=1e-3)  # c ~ 2z
+    assert m[1] == pytest.approx(1.0, abs=1e-3) and abs(c[1]) < 1e-3  # uniform field
+
+
+def test_table_interpolation_accuracy():
+    tab = section_table(2.0)
+    z = np.linspace(0.01, 1.99, 37)
+    m, c = tab(z)
+    m_ex, c_ex = section_factors(z)
+    assert np.max(np.abs(m - m_ex)) < 1e-5 and np.max(np.abs(c - c_ex)) < 1e-5
+
+
+def test_point_field_integrates_to_the_section_reduction():
+    """The 3D model's pointwise field, integrated over a tilted section, gives the rod
+    model's reduced mean eigenstrain and eigen-curvature (one law, both models)."""
+    scene = Scene(stimulus=(Source(kind="light", amplitude=-0.1, elevation=math.radians(50),
+                                   azimuth=math.radians(20)),))
+    src = source_arrays(scene)
+    R = scene.rod.radius
+    # a section frame tilted about z and then y (columns d1, d2, d3)
+    a, b = 0.4, -0.3
+    Rz = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+    Ry = np.array([[math.cos(b), 0, math.sin(b)], [0, 1, 0], [-math.sin(b), 0, math.cos(b)]])
+    frame = Ry @ Rz @ np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]])
+    d1, d2, d3 = frame[:, 0], frame[:, 1], frame[:, 2]
+    n = 600
+    r = (np.arange(n) + 0.5) / n * R
+    th = (np.arange(n) + 0.5) / n * 2 * np.pi
+    rr, tt = np.meshgrid(r, th, indexing="ij")
+    q1, q2 = (rr * np.cos(tt)).ravel(), (rr * np.sin(tt)).ravel()
+    pts = q1[:, None] * d1 + q2[:, None] * d2
+    dA = (rr * (R / n) * (2 * np.pi / n)).ravel()
+    eps = point_eigenstrain(pts, np.zeros_like(pts), np.tile(d3, (len(pts), 1)),
+                            np.full(len(pts), 0.5), 1.0, src, R)
+    A, I = math.pi * R**2, math.pi * R**4 / 4
+    mean_q = (eps * dA).sum() / A
+    kap_q = -np.array([(eps * q1 * dA).sum(), (eps * q2 * dA).sum()]) / I
+    mean_s, kap_s = section_eigenstrain(frame[None], 1.0, src, np.ones((1, 1)),
+                                        section_table(1.0), R)
+    assert mean_s[0] == pytest.approx(mean_q, rel=2e-3)
+    assert kap_s[0] == pytest.approx(kap_q, rel=2e-3)
+
+
+def test_schedule_and_mask():
+    scene = Scene(stimulus=(Source(schedule=((0.0, 0.0), (1.0, 1.0), (2.0, 0.5))),))
+    src = source_arrays(scene)
+    assert schedule_factor(src, 0.5)[0] == pytest.approx(0.5)
+    assert schedule_factor(src, 1.5)[0] == pytest.approx(0.75)
+    assert schedule_factor(src, 9.0)[0] == pytest.approx(0.5)
+    lit = mask_fraction(np.array([0.0, 0.5, 0.6]), np.array([0.5, 0.6, 1.0]),
+                        np.array([[0.0, 2 / 3]]))
+    assert lit[0] == pytest.approx([1.0, 1.0, (2 / 3 - 0.6) / 0.4])
