@@ -9,8 +9,8 @@ __version__ = "0.1.0"
 
 
 def simulate(scene, progress=False):
-    """Run `scene` (a Scene) with the rod model; see rodmodel.simulate.simulate."""
-    from .simulate import simulate as _simulate
+    """Run `scene` (a Scene) with the rod model; see rodmodel.simulation.simulate."""
+    from .simulation import simulate as _simulate
 
     return _simulate(scene, progress=progress)
 

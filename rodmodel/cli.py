@@ -54,7 +54,7 @@ def cmd_show(args) -> int:
 def cmd_run(args) -> int:
     _enable_compilation_cache()
     from .output import print_summary, write_run
-    from .simulate import SimulationError, simulate
+    from .simulation import SimulationError, simulate
 
     scene = _scene(args)
     out = Path(args.out or Path("runs") / scene.name)

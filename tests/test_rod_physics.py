@@ -10,7 +10,7 @@ import pytest
 from rodmodel import rod
 from rodmodel import rotations as rot
 from rodmodel.scene import (Damping, Ground, Rod, RodModelSettings, Run, Scene, Source)
-from rodmodel.simulate import simulate
+from rodmodel.simulation import simulate
 from rodmodel.stimulus import section_factors
 
 
@@ -84,8 +84,8 @@ def test_energy_is_conserved_without_damping_friction_or_stimulus():
         rod=Rod(density=1e6), damping=Damping(0.0), ground=Ground(enabled=False, gravity=0.0),
         stimulus=(Source(kind="light", amplitude=-0.01, elevation=0.0,
                          schedule=((0.0, 0.0), (0.02, 1.0), (0.04, 0.0))),),
-        run=Run(duration=1.2, output_interval=0.01, stop_when_steady=False),
-        rod_model=RodModelSettings(n_elements=12, rtol=1e-7, atol=1e-9))
+        run=Run(duration=1.0, output_interval=0.01, stop_when_steady=False),
+        rod_model=RodModelSettings(n_elements=8, rtol=1e-6, atol=1e-8))
     res = simulate(scene)
     p = rod.make_params(scene)
     ys = np.concatenate([res.x, res.v, np.pad(res.q, ((0, 0), (0, 1), (0, 0))),

@@ -1,0 +1,39 @@
+"""The command line as a user would call it."""
+
+import json
+
+from rodmodel.cli import main
+
+
+def test_scenes_and_show(capsys):
+    assert main(["scenes"]) == 0
+    out = capsys.readouterr().out
+    assert "phototropic-flat" in out and "backward-rolling" in out
+    assert main(["show", "steering", "--set", "rod.length=20e-3"]) == 0
+    out = capsys.readouterr().out
+    assert 'length = "20 mm"' in out and "mask" in out
+
+
+def test_bad_input_is_refused_before_compute(capsys, tmp_path):
+    assert main(["run", "light-angle", "--set", "rod.diameter='-1 mm'",
+                 "--out", str(tmp_path / "x"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "rod.diameter: must be greater than 0" in err
+    assert not (tmp_path / "x").exists()
+    assert main(["run", "no-such-scene", "--quiet"]) == 2
+    assert "no built-in scene 'no-such-scene'" in capsys.readouterr().err
+
+
+def test_run_writes_summary_trajectory_and_plots(capsys, tmp_path):
+    out = tmp_path / "run"
+    code = main(["run", "light-angle", "--set", "rod_model.n_elements=16",
+                 "--set", "run.duration='0.1 s'", "--set", "run.stop_when_steady=false",
+                 "--out", str(out), "--quiet"])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "mean velocity" in text and "steady velocity" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed"
+    assert summary["simulated_time"] == 0.1 or abs(summary["simulated_time"] - 0.1) < 1e-9
+    for f in ("trajectory.npz", "cm_path.png", "snapshots.png", "scene.toml"):
+        assert (out / f).stat().st_size > 0

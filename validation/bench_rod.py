@@ -1,0 +1,64 @@
+"""Rod-model benchmark: compile time, wall time, throughput (simulated s per wall s).
+
+    python -m validation.bench_rod [--repeats 3] [--duration 0.5] [--elements 20 50]
+
+Runs the light-angle scene (60 deg) at the paper's mass-scaled density (1.1e6 kg/m^3)
+and at the real density (1.1e3 kg/m^3). Each case compiles once (reported), then is run
+`repeats` times; the median wall time is reported. Timings are of this machine only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+from rodmodel.scene import builtin_scene, with_updates
+from rodmodel.simulation import simulate
+
+
+def bench(scene, repeats: int) -> dict:
+    t0 = time.perf_counter()
+    first = simulate(scene)
+    first_wall = time.perf_counter() - t0
+    walls, steps = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        r = simulate(scene)
+        walls.append(time.perf_counter() - t0)
+        steps.append(r.steps)
+    wall = statistics.median(walls)
+    sim = float(r.t[-1] - r.t[0])
+    return {"compile_s": first_wall - wall, "wall_s": wall, "simulated_s": sim,
+            "throughput": sim / wall, "steps": steps[-1], "rejected": r.rejected_steps,
+            "steady_velocity_mm_s": 1e3 * r.measures["steady_velocity"],
+            "status": first.status}
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--duration", default="0.5 s")
+    ap.add_argument("--elements", type=int, nargs="+", default=[20, 50])
+    ap.add_argument("--integrators", nargs="+", default=["kvaerno3"])
+    args = ap.parse_args(argv)
+    base = builtin_scene("light-angle")
+    print("| elements | density kg/m^3 | integrator | compile s | wall s (median) | "
+          "sim s / wall s | steps (rejected) | steady v mm/s |")
+    print("|---|---|---|---|---|---|---|---|")
+    for n in args.elements:
+        for rho in ("1.1e6 kg/m^3", "1.1e3 kg/m^3"):
+            for integ in args.integrators:
+                s = with_updates(base, {"rod_model.n_elements": n, "rod.density": rho,
+                                        "rod_model.integrator": integ,
+                                        "run.duration": args.duration,
+                                        "run.stop_when_steady": False})
+                b = bench(s, args.repeats)
+                print(f"| {n} | {rho.split()[0]} | {integ} | {b['compile_s']:.1f} | "
+                      f"{b['wall_s']:.2f} | {b['throughput']:.3f} | {b['steps']} "
+                      f"({b['rejected']}) | {b['steady_velocity_mm_s']:.3f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
