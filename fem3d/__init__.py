@@ -1,0 +1,7 @@
+"""fem3d: 3D hexahedral finite-element reference model of a stimulus-bent rod.
+
+Modules: :mod:`fem3d.mesh` (O-grid cylinder meshes), :mod:`fem3d.kernels`
+(JAX element kernels and sparse assembly; importing it enables float64 in
+JAX), :mod:`fem3d.static` (Newton solver).  Import the submodules directly;
+this package import itself loads nothing heavy.
+"""

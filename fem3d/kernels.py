@@ -1,0 +1,490 @@
+"""Hex8 element kernels in JAX: finite-strain neo-Hookean with eigenstrain,
+Kelvin-Voigt damping, incompatible (enhanced) modes, sparse assembly.
+
+Conventions (SI units; shapes use ne = elements, nq = 8 quadrature points):
+
+* Element: trilinear hex8 (scikit-fem ElementHex1 node order and reference
+  coordinates in [0, 1]^3), 2x2x2 Gauss rule in scikit-fem's order
+  (``skfem.quadrature.get_quadrature(RefHex, 2)``), so per-quadrature-point
+  arrays of shape (ne, nq) here and in ``skfem.asm(..., intorder=2)`` agree.
+* Locking: 9 Wilson-Taylor incompatible displacement modes per element
+  (Simo-Armero Q1/E9 form, enhanced displacement gradient
+  ``H~ = (j0 / j) * a_m (x) dM_m/dxi_m J0^-T-row``), which pass the patch test
+  and remove shear locking in bending; they are condensed per element.  The
+  9 parameters alpha (ne, 3, 3) are kept as element state: every assembly
+  solves the element equations r_alpha(u, alpha) = 0 by a local Newton loop
+  warm-started from the alpha passed in, and returns the converged alpha; the
+  condensed residual and tangent are then consistent functions of u alone.
+  Element unknowns are stored as q (11, 3): 8 nodal displacements (m) then the
+  3 mode amplitudes (m), with a shared "shape gradient" B (nq, 11, 3) (1/m).
+* Deformation gradient F = I + q^T B (3, 3) per quadrature point.
+* Eigenstrain (multiplicative): F = F_e F_s, with
+  F_s = I + eps (D (x) D - nu_s (I - D (x) D)), D = e_x (reference rod axis),
+  eps (ne, nq) dimensionless (negative = contraction), nu_s the stimulus
+  Poisson ratio.  Requires 1 + eps > 0 and 1 - nu_s eps > 0.
+* Energy per reference volume: W = J_s * psi(F_e), with the compressible
+  neo-Hookean psi(F) = mu/2 (tr C - 3) - mu ln J + lam/2 (ln J)^2
+  (C = F^T F, J = det F), which linearises to isotropic linear elasticity with
+  Young's modulus E and Poisson ratio nu (mu, lam the Lame constants).
+* Kelvin-Voigt damping: viscous 2nd Piola stress S_v = beta * C : dE/dt with
+  E = (C - I)/2 the Green-Lagrange strain of the total F (enhanced part
+  included) and C the small-strain elasticity tensor of (E, nu).
+* Tangents come from JAX (hessian of the element energy / jacfwd of the
+  element residual), never from finite differences.
+"""
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+import scipy.sparse as sp  # noqa: E402
+import skfem  # noqa: E402
+from skfem.quadrature import get_quadrature  # noqa: E402
+from skfem.refdom import RefHex  # noqa: E402
+
+__all__ = [
+    "Material", "material", "ElementGeometry", "SparsePattern",
+    "element_geometry", "element_dofs", "sparse_pattern", "quadrature_points",
+    "deformation_gradient", "stimulus_stretch", "strain_energy_density",
+    "element_energy", "element_elastic_system", "element_elastic_residual", "jacfwd_system", "element_viscous_residual",
+    "make_assembler", "det3", "assemble_elastic", "to_csr", "gravity_load",
+    "first_piola", "zero_alpha", "ModeState", "zero_state", "N_MODES", "quadrature_deformation",
+    "quadrature_stress", "assemble_elastic_plain",
+]
+
+N_NODES = 8
+N_MODES = 3  # incompatible mode "nodes", each with 3 components -> 9 parameters
+N_Q = N_NODES + N_MODES
+
+
+class Material(NamedTuple):
+    """Material constants (SI). mu, lam: Lame constants (Pa); nu_s: stimulus
+    Poisson ratio (-); beta: Kelvin-Voigt damping time (s)."""
+
+    mu: float
+    lam: float
+    nu_s: float = 0.5
+    beta: float = 0.0
+
+
+def material(E: float, nu: float, nu_s: float = 0.5, beta: float = 0.0) -> Material:
+    """Material from Young's modulus E (Pa) and Poisson ratio nu (< 0.5)."""
+    if not E > 0:
+        raise ValueError(f"E must be > 0, got {E}")
+    if not -1.0 < nu < 0.5:
+        raise ValueError(f"nu must be in (-1, 0.5), got {nu}")
+    mu = E / (2.0 * (1.0 + nu))
+    lam = E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu))
+    return Material(float(mu), float(lam), float(nu_s), float(beta))
+
+
+class ElementGeometry(NamedTuple):
+    """Reference-configuration element data (numpy or jax arrays).
+
+    B : (ne, nq, 11, 3) shape gradients dN_a/dX (1/m); a < 8 nodes, a >= 8 modes.
+    wdet : (ne, nq) quadrature weight times |det dX/dxi| (m^3).
+    xq : (ne, nq, 3) quadrature-point reference coordinates (m).
+    h : (ne,) element size, cube root of the volume (m).
+    B0 : (ne, 11, 3) volume-averaged shape gradients (1/V) int dN/dX dV (the
+        mode rows vanish), for the F-bar volumetric average.
+    """
+
+    B: np.ndarray
+    wdet: np.ndarray
+    xq: np.ndarray
+    h: np.ndarray
+    B0: np.ndarray
+
+
+class SparsePattern(NamedTuple):
+    """CSR pattern of the assembled (ndof x ndof) matrix.
+
+    indptr (ndof+1,), indices (nnz,): CSR structure; scatter (ne*24*24,): for
+    each element-matrix entry (row-major over the 24 element dofs), its
+    position in the CSR data array; nnz, ndof: ints."""
+
+    indptr: np.ndarray
+    indices: np.ndarray
+    scatter: np.ndarray
+    nnz: int
+    ndof: int
+
+
+def _shape(xi):
+    """ElementHex1 shape values (n, 8) and reference gradients (n, 8, 3) at
+    points xi (n, 3) of [0, 1]^3 (scikit-fem node order, vertex 0 at (1,1,1))."""
+    c = skfem.ElementHex1().doflocs[None, :, :]  # (1, 8, 3)
+    x = np.asarray(xi, dtype=float)[:, None, :]  # (n, 1, 3)
+    f = c * x + (1.0 - c) * (1.0 - x)  # (n, 8, 3) 1D factors
+    df = np.broadcast_to(2.0 * c - 1.0, f.shape)
+    N = np.prod(f, axis=2)
+    dN = np.stack([df[..., 0] * f[..., 1] * f[..., 2],
+                   f[..., 0] * df[..., 1] * f[..., 2],
+                   f[..., 0] * f[..., 1] * df[..., 2]], axis=-1)
+    return N, dN
+
+
+def element_geometry(mesh: skfem.MeshHex) -> ElementGeometry:
+    """Precompute shape gradients (nodal and incompatible modes), weights and
+    quadrature points of every element of ``mesh`` (numpy, reference config)."""
+    Xq, Wq = get_quadrature(RefHex, 2)
+    N, dN = _shape(Xq.T)
+    X = mesh.p.T[mesh.t.T]  # (ne, 8, 3)
+    J = np.einsum("eak,qad->eqkd", X, dN)  # (ne, nq, 3, 3): dX_k / dxi_d
+    detJ = np.linalg.det(J)
+    if np.any(detJ * detJ[:, :1] <= 0):
+        raise ValueError("mesh has inverted or degenerate elements (det dX/dxi changes sign)")
+    dNdX = np.einsum("qad,eqdk->eqak", dN, np.linalg.inv(J))
+    # incompatible modes M_m = (1 - eta_m^2)/2, eta = 2 xi - 1, dM_m/dxi_m = -2 eta_m,
+    # mapped with the centre Jacobian J0 and scaled by det J0 / det J (patch test)
+    _, dN0 = _shape(np.full((1, 3), 0.5))
+    J0 = np.einsum("eak,ad->ekd", X, dN0[0])  # (ne, 3, 3)
+    eta = 2.0 * Xq.T - 1.0  # (nq, 3)
+    dM = np.zeros((Xq.shape[1], N_MODES, 3))
+    for m in range(N_MODES):
+        dM[:, m, m] = -2.0 * eta[:, m]
+    G = np.einsum("qmd,edk->eqmk", dM, np.linalg.inv(J0))
+    G *= (np.linalg.det(J0)[:, None] / detJ)[:, :, None, None]
+    B = np.concatenate([dNdX, G], axis=2)
+    wdet = np.abs(detJ) * Wq[None, :]
+    xq = np.einsum("qa,eak->eqk", N, X)
+    h = np.cbrt(wdet.sum(axis=1))
+    # volume-averaged gradients (the modes average to zero): F-bar with the mean F
+    B0 = np.einsum("eq,eqak->eak", wdet, B) / wdet.sum(axis=1)[:, None, None]
+    return ElementGeometry(B, wdet, xq, h, B0)
+
+
+def quadrature_points(geometry: ElementGeometry) -> np.ndarray:
+    """Reference coordinates (ne, nq, 3) of the quadrature points (m), the
+    points at which a per-quadrature-point eigenstrain (ne, nq) is sampled."""
+    return np.asarray(geometry.xq)
+
+
+def element_dofs(mesh: skfem.MeshHex) -> np.ndarray:
+    """Element dof map (ne, 24): dof = 3 * node + component, the ordering of
+    ``skfem.Basis(mesh, ElementVector(ElementHex1()))``; local order is
+    (node 0 x, y, z, node 1 x, ...)."""
+    t = mesh.t.T.astype(np.int64)
+    return (3 * t[:, :, None] + np.arange(3)[None, None, :]).reshape(t.shape[0], -1)
+
+
+def sparse_pattern(edofs: np.ndarray, ndof: int) -> SparsePattern:
+    """CSR pattern and element-to-CSR scatter map for an element dof map (ne, nd)."""
+    ne, nd = edofs.shape
+    rows = np.repeat(edofs, nd, axis=1).ravel()
+    cols = np.tile(edofs, (1, nd)).ravel()
+    keys = rows * ndof + cols
+    ukeys, scatter = np.unique(keys, return_inverse=True)
+    urows = ukeys // ndof
+    indices = (ukeys % ndof).astype(np.int32)
+    indptr = np.zeros(ndof + 1, dtype=np.int64)
+    np.add.at(indptr, urows + 1, 1)
+    indptr = np.cumsum(indptr)
+    return SparsePattern(indptr, indices, scatter.astype(np.int64), int(ukeys.size), int(ndof))
+
+
+def to_csr(data, pattern: SparsePattern) -> sp.csr_matrix:
+    """CSR matrix (ndof, ndof) from assembled data (nnz,) on ``pattern``."""
+    return sp.csr_matrix((np.asarray(data), pattern.indices, pattern.indptr),
+                         shape=(pattern.ndof, pattern.ndof))
+
+
+def zero_alpha(n_elements: int) -> jnp.ndarray:
+    """Incompatible-mode amplitudes (ne, 3, 3) (m) of the reference state."""
+    return jnp.zeros((n_elements, N_MODES, 3))
+
+
+class ModeState(NamedTuple):
+    """Element mode state carried between assemblies (jax arrays).
+
+    u : (ndof,) displacement (m) at which it was computed; alpha : (ne, 3, 3)
+    converged mode amplitudes (m) there; S : (ne, 9, 24) their sensitivity
+    d alpha / d u_e = -K_aa^-1 K_au (linear predictor: the next assembly at u'
+    starts its element Newton from alpha + S (u'_e - u_e))."""
+
+    u: jnp.ndarray
+    alpha: jnp.ndarray
+    S: jnp.ndarray
+
+
+def zero_state(n_elements: int, ndof: int) -> ModeState:
+    """Mode state of the reference configuration."""
+    return ModeState(jnp.zeros(ndof), zero_alpha(n_elements),
+                     jnp.zeros((n_elements, 3 * N_MODES, 3 * N_NODES)))
+
+
+# ---------------------------------------------------------------- constitutive
+
+def det3(A):
+    """Determinant (...) of 3x3 matrices A (..., 3, 3), explicit cofactor form
+    (faster than LU under vmap; skfem.autodiff.helpers.det is wrong in 12.0.2)."""
+    return (A[..., 0, 0] * (A[..., 1, 1] * A[..., 2, 2] - A[..., 1, 2] * A[..., 2, 1])
+            - A[..., 0, 1] * (A[..., 1, 0] * A[..., 2, 2] - A[..., 1, 2] * A[..., 2, 0])
+            + A[..., 0, 2] * (A[..., 1, 0] * A[..., 2, 1] - A[..., 1, 1] * A[..., 2, 0]))
+
+
+def deformation_gradient(q, B):
+    """F (nq, 3, 3) = I + q^T B from element unknowns q (11, 3) (m) and shape
+    gradients B (nq, 11, 3) (1/m)."""
+    return jnp.eye(3) + jnp.einsum("ai,qak->qik", q, B)
+
+
+def stimulus_stretch(eps, nu_s):
+    """Stimulus (eigen)stretch F_s (..., 3, 3) = I + eps (D D - nu_s (I - D D)),
+    D = e_x, from eps (...) (dimensionless) and nu_s (-)."""
+    eps = jnp.asarray(eps)
+    diag = jnp.stack([1.0 + eps, 1.0 - nu_s * eps, 1.0 - nu_s * eps], axis=-1)
+    return diag[..., :, None] * jnp.eye(3)
+
+
+def _stimulus_inverse(eps, nu_s):
+    """diag(F_s^-1) (..., 3) and J_s = det F_s (...)."""
+    eps = jnp.asarray(eps)
+    inv = jnp.stack([1.0 / (1.0 + eps), 1.0 / (1.0 - nu_s * eps),
+                     1.0 / (1.0 - nu_s * eps)], axis=-1)
+    return inv, (1.0 + eps) * (1.0 - nu_s * eps) ** 2
+
+
+def strain_energy_density(F, eps, mat: Material, Je_bar=None):
+    """Elastic energy per reference volume (Pa) J_s psi(F_e), F_e = F F_s^-1,
+    F (..., 3, 3), eps (...) eigenstrain, compressible neo-Hookean psi (module
+    doc).  With ``Je_bar`` (broadcastable to eps) the volume ratio of F_e is
+    replaced by Je_bar (F-bar: F_e -> (Je_bar / J_e)^(1/3) F_e)."""
+    inv, Js = _stimulus_inverse(eps, mat.nu_s)
+    Fe = F * inv[..., None, :]  # F @ diag(inv)
+    Je = det3(Fe)
+    I1 = jnp.sum(Fe * Fe, axis=(-2, -1))
+    if Je_bar is not None:
+        I1 = I1 * (Je_bar / Je) ** (2.0 / 3.0)
+        Je = Je_bar * jnp.ones_like(Je)
+    lnJ = jnp.log(Je)
+    psi = 0.5 * mat.mu * (I1 - 3.0) - mat.mu * lnJ + 0.5 * mat.lam * lnJ**2
+    return Js * psi
+
+
+def first_piola(F, eps, mat: Material):
+    """First Piola-Kirchhoff stress P = dW/dF (..., 3, 3) (Pa) of the
+    pointwise density (no F-bar average)."""
+    f = lambda F_, e_: strain_energy_density(F_, e_, mat)
+    g = jax.grad(f)
+    for _ in range(F.ndim - 2):
+        g = jax.vmap(g)
+    return g(F, jnp.broadcast_to(eps, F.shape[:-2]))
+
+
+def element_energy(q, geo, eps, mat: Material, fbar: bool = True):
+    """Elastic energy (J) of one element, sum_q wdet J_s psi(F_e).
+
+    q (11, 3) (m); geo: one element's :class:`ElementGeometry` (B (nq, 11, 3),
+    wdet (nq,), B0 (11, 3)); eps (nq,).  ``fbar`` (static): replace the volume
+    ratio of F_e by that of the element's mean deformation gradient
+    (F-bar, de Souza Neto et al. 1996, with the volume average instead of the
+    centre value so that distorted elements pass the patch test;
+    J_e0 = det(mean F) / J_s(mean eps)), which removes volumetric locking at
+    nu -> 0.5 with an exact, symmetric tangent."""
+    F = deformation_gradient(q, geo.B)
+    Je_bar = None
+    if fbar:
+        F0 = jnp.eye(3) + q.T @ geo.B0
+        _, Js0 = _stimulus_inverse(jnp.mean(eps), mat.nu_s)
+        Je_bar = det3(F0) / Js0
+    return jnp.sum(geo.wdet * strain_energy_density(F, eps, mat, Je_bar))
+
+
+def _qp_energy(z, eps, eps0, mat: Material, fbar: bool):
+    """Energy density (Pa) at one quadrature point from z (2, 3, 3) =
+    (H = F - I at the point, H0 = mean F - I of the element)."""
+    F = jnp.eye(3) + z[0]
+    Je_bar = None
+    if fbar:
+        _, Js0 = _stimulus_inverse(eps0, mat.nu_s)
+        Je_bar = det3(jnp.eye(3) + z[1]) / Js0
+    return strain_energy_density(F, eps, mat, Je_bar)
+
+
+def element_elastic_system(q, geo, eps, mat: Material, fbar: bool = True):
+    """Internal force r (33,) (N) and its exact tangent K (33, 33) (N/m) of
+    :func:`element_energy`, flattened as q.reshape(-1).
+
+    Structured automatic differentiation: the energy is sum_q wdet_q W(z_q)
+    with z_q = (q^T B_q, q^T B0) linear in q, so r = sum_q wdet M_q^T dW/dz
+    and K = sum_q wdet M_q^T d2W/dz2 M_q with the 18x18 Hessian of the
+    pointwise density from jax.hessian (cheaper than differentiating the
+    33-dof element function; no finite differences)."""
+    Bs = jnp.stack([geo.B, jnp.broadcast_to(geo.B0, geo.B.shape)], axis=1)  # (nq, 2, 11, 3)
+    z = jnp.einsum("ai,qsak->qsik", q, Bs)  # (nq, 2, 3, 3)
+    eps0 = jnp.mean(eps)
+    f = lambda z_, e_: _qp_energy(z_, e_, eps0, mat, fbar)
+    g = jax.vmap(jax.grad(f))(z, eps)  # (nq, 2, 3, 3)
+    H = jax.vmap(jax.hessian(f))(z, eps)  # (nq, 2, 3, 3, 2, 3, 3)
+    w = geo.wdet
+    r = jnp.einsum("q,qsik,qsak->ai", w, g, Bs)
+    HB = jnp.einsum("qsiktjl,qtbl->qsikbj", H, Bs)
+    K = jnp.einsum("q,qsak,qsikbj->aibj", w, Bs, HB)
+    n = 3 * N_Q
+    return r.reshape(n), K.reshape(n, n)
+
+
+def element_elastic_residual(q, geo, eps, mat: Material, fbar: bool = True):
+    """Internal force (11, 3) (N) = d(element_energy)/dq."""
+    return jax.grad(element_energy)(q, geo, eps, mat, fbar)
+
+
+def jacfwd_system(element_residual: Callable) -> Callable:
+    """Turn ``element_residual(q (11, 3), geo, eargs, params) -> (11, 3)`` into
+    an element system ``(q, geo, eargs, params) -> (r (33,), K (33, 33))`` with
+    the tangent from jax.jacfwd (for terms without a structured tangent)."""
+    def system(q, geo, eargs, params):
+        f = lambda qf: element_residual(qf.reshape(N_Q, 3), geo, eargs, params).reshape(-1)
+        qf = q.reshape(-1)
+        return f(qf), jax.jacfwd(f)(qf)
+    return system
+
+
+def element_viscous_residual(q, qdot, geo, mat: Material):
+    """Kelvin-Voigt viscous force (11, 3) (N) of one element.
+
+    S_v = beta (lam tr(Edot) I + 2 mu Edot), Edot = sym(F^T Fdot), F from q and
+    Fdot = qdot^T B (qdot (11, 3) in m/s, including the mode rates), geo one
+    element's :class:`ElementGeometry`; the force is
+    r[a, i] = sum_q wdet (F S_v)_{iK} B_{aK}."""
+    B, wdet = geo.B, geo.wdet
+    F = deformation_gradient(q, B)
+    Fdot = jnp.einsum("ai,qak->qik", qdot, B)
+    FtFd = jnp.einsum("qik,qil->qkl", F, Fdot)
+    Ed = 0.5 * (FtFd + jnp.swapaxes(FtFd, -1, -2))
+    tr = jnp.trace(Ed, axis1=-2, axis2=-1)
+    Sv = mat.beta * (mat.lam * tr[:, None, None] * jnp.eye(3) + 2.0 * mat.mu * Ed)
+    P = jnp.einsum("qik,qkl->qil", F, Sv)
+    return jnp.einsum("q,qil,qal->ai", wdet, P, B)
+
+
+# ---------------------------------------------------------------- assembly
+
+def make_assembler(element_system: Callable, *, max_inner: int = 25,
+                   inner_tol: float = 1e-8, max_mode_step: float = 0.25):
+    """Build a jitted condensing assembler for an element system.
+
+    ``element_system(q, geo, elem_args, params) -> (r (33,), K (33, 33))``: the
+    full element residual (nodal forces then mode equations) and its tangent,
+    for element unknowns q (11, 3) (8 nodes then 3 modes), geo one element's
+    :class:`ElementGeometry`; ``elem_args`` is a tuple of per-element arrays
+    (vmapped over the leading axis), ``params`` any pytree shared by all
+    elements.  Statics: :func:`element_elastic_system`; an implicit dynamics
+    step sums systems (elastic + inertia + viscous via :func:`jacfwd_system`).
+
+    The returned function
+    ``assemble(u, state, geometry, edofs, scatter, elem_args, params, nnz)``
+    takes u (ndof,) (m), a :class:`ModeState` (from a previous assembly, or
+    :func:`zero_state`), the :class:`ElementGeometry` (jax arrays), the
+    element dofs (ne, 24), ``pattern.scatter`` and nnz (static).  Per element it
+    predicts alpha = state.alpha + S (u_e - state.u_e), solves the mode
+    equations r_a = 0 by Newton (at most ``max_inner`` steps, each limited to
+    ``max_mode_step * h``, until the next step max|d alpha| <= inner_tol * h; the
+    condensed residual below is then exact to O(inner_tol^2)) and returns
+    ``(R (ndof,), K_data (nnz,), new_state, inner_step (ne,))``: the condensed
+    residual R = r_u - K_ua K_aa^-1 r_a and tangent K = K_uu - K_ua K_aa^-1 K_au
+    in CSR data order, the new :class:`ModeState` at u, and the last relative
+    mode step (diagnostics).
+    """
+    nu = 3 * N_NODES
+
+    def elem(ue, ae, geo, eargs, params):
+        def system(a):
+            return element_system(jnp.concatenate([ue, a]).reshape(N_Q, 3), geo, eargs, params)
+
+        def mode_step(r, K):
+            da = -jnp.linalg.solve(K[nu:, nu:], r[nu:])
+            size = jnp.max(jnp.abs(da))
+            return da * jnp.minimum(1.0, max_mode_step * geo.h / (size + 1e-300))
+
+        def body(state):
+            a, da, it, _, _ = state
+            a = a + da
+            r, K = system(a)
+            return a, mode_step(r, K), it + 1, r, K
+
+        def cond(state):
+            _, da, it, _, _ = state
+            return (it < max_inner) & (jnp.max(jnp.abs(da)) > inner_tol * geo.h)
+
+        r0, K0 = system(ae)
+        a, da, _, r, K = jax.lax.while_loop(cond, body, (ae, mode_step(r0, K0), 0, r0, K0))
+        step = jnp.max(jnp.abs(da)) / geo.h
+        X = jnp.linalg.solve(K[nu:, nu:], jnp.concatenate([K[nu:, :nu], r[nu:, None]], axis=1))
+        Kc = K[:nu, :nu] - K[:nu, nu:] @ X[:, :nu]
+        rc = r[:nu] - K[:nu, nu:] @ X[:, nu]
+        return rc, Kc, a, -X[:, :nu], step
+
+    velem = jax.vmap(elem, in_axes=(0, 0, 0, 0, None))
+
+    def assemble(u, state, geometry, edofs, scatter, elem_args, params, nnz):
+        ue = u[edofs]  # (ne, 24)
+        guess = state.alpha.reshape(-1, 3 * N_MODES) + jnp.einsum(
+            "emn,en->em", state.S, ue - state.u[edofs])
+        rc, Kc, a, S, step = velem(ue, guess, geometry, elem_args, params)
+        R = jnp.zeros(u.shape[0], dtype=rc.dtype).at[edofs.reshape(-1)].add(rc.reshape(-1))
+        Kd = jax.ops.segment_sum(Kc.reshape(-1), scatter, num_segments=nnz)
+        return R, Kd, ModeState(u, a.reshape(-1, N_MODES, 3), S), step
+
+    return jax.jit(assemble, static_argnames=("nnz",))
+
+
+def _static_system(q, geo, eargs, mat):
+    return element_elastic_system(q, geo, eargs[0], mat, True)
+
+
+def _static_system_plain(q, geo, eargs, mat):
+    return element_elastic_system(q, geo, eargs[0], mat, False)
+
+
+#: condensing assembler of the static elastic problem (incompatible modes and
+#: F-bar): elem_args = (eps (ne, nq),), params = Material; see :func:`make_assembler`.
+assemble_elastic = make_assembler(_static_system)
+#: the same without F-bar (incompatible modes only), for comparison
+assemble_elastic_plain = make_assembler(_static_system_plain)
+
+
+@jax.jit
+def quadrature_deformation(u, alpha, geometry: ElementGeometry, edofs):
+    """Deformation gradients at the quadrature points, F (ne, nq, 3, 3), and
+    their element volume averages F0 (ne, 3, 3), from u (ndof,) and alpha (ne, 3, 3)."""
+    q = jnp.concatenate([u[edofs].reshape(-1, N_NODES, 3), alpha], axis=1)
+    F = jnp.eye(3) + jnp.einsum("eai,eqak->eqik", q, geometry.B)
+    F0 = jnp.eye(3) + jnp.einsum("eai,eak->eik", q, geometry.B0)
+    return F, F0
+
+
+def quadrature_stress(u, alpha, geometry: ElementGeometry, edofs, eps, mat: Material,
+                      fbar: bool = True):
+    """First Piola-Kirchhoff stress P (ne, nq, 3, 3) (Pa) at the quadrature
+    points: P = dW/dF at F-bar (F scaled so that det F_e = J_e0 of the
+    element's mean F) when ``fbar``, the stress the element actually carries."""
+    F, F0 = quadrature_deformation(u, alpha, geometry, edofs)
+    eps = jnp.asarray(eps)
+    if fbar:
+        inv, Js = _stimulus_inverse(eps, mat.nu_s)
+        _, Js0 = _stimulus_inverse(jnp.mean(eps, axis=1), mat.nu_s)
+        Je0 = det3(F0) / Js0
+        Je = det3(F) / Js
+        F = F * ((Je0[:, None] / Je) ** (1.0 / 3.0))[..., None, None]
+    return first_piola(F, eps, mat)
+
+
+def gravity_load(mesh: skfem.MeshHex, rho: float, g) -> np.ndarray:
+    """Consistent body-force load vector (ndof,) (N) of density rho (kg/m^3)
+    in the gravity field g (3,) (m/s^2), on the reference volume (mass is
+    conserved, so eigenstrain does not change it); scikit-fem assembly, 2x2x2."""
+    g = np.asarray(g, dtype=float)
+    basis = skfem.Basis(mesh, skfem.ElementVector(skfem.ElementHex1()), intorder=2)
+
+    @skfem.LinearForm
+    def body(v, w):
+        return rho * (g[0] * v[0] + g[1] * v[1] + g[2] * v[2])
+
+    return skfem.asm(body, basis)

@@ -1,0 +1,94 @@
+"""O-grid cylinder mesh: geometry, quality, presets, boundaries."""
+import math
+
+import numpy as np
+import pytest
+import skfem
+
+from fem3d.mesh import (MeshResolution, cylinder_mesh, element_quality, lateral_facets,
+                        polygon_bump, reference_normals, resolve_mesh)
+
+L, R = 13e-3, 0.29e-3
+
+
+def _volume(mesh):
+    return skfem.Basis(mesh, skfem.ElementHex1(), intorder=2).dx.sum()
+
+
+@pytest.mark.parametrize("n", [8, 16, 32, 64])
+def test_volume_is_polygon_prism_and_converges(n):
+    mesh = cylinder_mesh(L, R, MeshResolution(n, max(1, n // 8), 4))
+    polygon = 0.5 * n * R * R * math.sin(2 * math.pi / n) * L
+    assert _volume(mesh) == pytest.approx(polygon, rel=1e-12)
+    # O(1/n^2) convergence to pi R^2 L
+    assert abs(_volume(mesh) / (math.pi * R * R * L) - 1) < 7.0 / n**2
+
+
+def test_counts_boundaries_and_orientation():
+    res = MeshResolution(24, 3, 10)
+    mesh = cylinder_mesh(L, R, res)
+    per_layer = 6 * 6 + 24 * 3
+    assert mesh.nelements == res.n_elements == per_layer * 10
+    assert len(lateral_facets(mesh)) == 24 * 10
+    assert len(mesh.boundaries["left"]) == len(mesh.boundaries["right"]) == per_layer
+    b = skfem.Basis(mesh, skfem.ElementHex1(), intorder=2)
+    det = b.mapping.detDF(b.X)
+    assert np.all(det < 0)  # same orientation as MeshHex.init_tensor (FINDINGS)
+    ref = skfem.Basis(skfem.MeshHex.init_tensor(*(np.linspace(0, 1, 3),) * 3),
+                      skfem.ElementHex1(), intorder=2)
+    assert np.all(ref.mapping.detDF(ref.X) < 0)
+    assert mesh.p[0].min() == pytest.approx(-L / 2) and mesh.p[0].max() == pytest.approx(L / 2)
+    assert np.hypot(mesh.p[1], mesh.p[2]).max() == pytest.approx(R, rel=1e-12)
+    # a node on the axis in every section (n_around multiple of 8)
+    assert np.sum(np.hypot(mesh.p[1], mesh.p[2]) < 1e-12 * R) == 11
+
+
+@pytest.mark.parametrize("preset", ["coarse", "medium", "fine"])
+def test_quality_bounds(preset):
+    res = resolve_mesh(preset, L, R)
+    mesh = cylinder_mesh(L, R, res)
+    sj, aspect = element_quality(mesh)
+    assert sj.min() > 0.8
+    h = 2 * math.pi * R / res.n_around
+    target = {"coarse": 4.0, "medium": 3.0, "fine": 2.0}[preset]
+    assert L / res.n_along / h == pytest.approx(target, rel=0.1)
+    # longest (axial) over shortest (radial) edge: about 2 x the nominal aspect
+    assert aspect.max() < 2.2 * target
+
+
+def test_scaled_jacobian_of_a_cube_is_one():
+    cube = skfem.MeshHex.init_tensor(np.linspace(0, 1, 2), np.linspace(0, 2, 2),
+                                     np.linspace(0, 1, 2))
+    sj, aspect = element_quality(cube)
+    assert sj[0] == pytest.approx(1.0) and aspect[0] == pytest.approx(2.0)
+
+
+def test_resolution_errors_name_the_field():
+    for bad, field in [(MeshResolution(12, 2, 5), "n_around"), (MeshResolution(0, 2, 5), "n_around"),
+                       (MeshResolution(16, 0, 5), "n_radial"), (MeshResolution(16, 2, 0), "n_along")]:
+        with pytest.raises(ValueError, match=field):
+            bad.validate()
+        with pytest.raises(ValueError, match=field):
+            cylinder_mesh(L, R, bad)
+    with pytest.raises(ValueError, match="preset"):
+        resolve_mesh("huge", L, R)
+
+
+def test_polygon_bump():
+    assert polygon_bump(R, 24) == pytest.approx(2.47e-6, rel=1e-2)  # FINDINGS: 2.5 um
+    assert polygon_bump(R, 48) == pytest.approx(0.62e-6, rel=1e-2)
+
+
+def test_reference_normals_are_radial_and_outward():
+    mesh = cylinder_mesh(L, R, MeshResolution(16, 2, 6))
+    f = lateral_facets(mesh)
+    n = reference_normals(mesh, f)
+    assert np.allclose(np.linalg.norm(n, axis=0), 1.0) and np.allclose(n[0], 0.0)
+    c = mesh.p[:, mesh.facets[:, f]].mean(axis=1)
+    assert np.allclose(np.hypot(c[1], c[2]), R * math.cos(math.pi / 16), rtol=1e-12)
+    assert np.all(np.sum(n[1:] * c[1:], axis=0) > 0)
+    # the flat facet's own normal equals the radial direction
+    p = mesh.p[:, mesh.facets[:, f]]  # (3, 4, nf)
+    fn = np.cross((p[:, 1] - p[:, 0]).T, (p[:, 2] - p[:, 0]).T).T
+    fn /= np.linalg.norm(fn, axis=0)
+    assert np.allclose(np.abs(np.sum(fn * n, axis=0)), 1.0, atol=1e-12)
