@@ -11,11 +11,14 @@ Conventions (SI units; shapes use ne = elements, nq = 8 quadrature points):
   (Simo-Armero Q1/E9 form, enhanced displacement gradient
   ``H~ = (j0 / j) * a_m (x) dM_m/dxi_m J0^-T-row``), which pass the patch test
   and remove shear locking in bending; they are condensed per element.  The
-  9 parameters alpha (ne, 3, 3) are kept as element state: every assembly
-  solves the element equations r_alpha(u, alpha) = 0 by a local Newton loop
-  warm-started from the alpha passed in, and returns the converged alpha; the
-  condensed residual and tangent are then consistent functions of u alone.
-  Element unknowns are stored as q (11, 3): 8 nodal displacements (m) then the
+  9 parameters alpha (ne, 3, 3) are element state (:class:`ModeState`, which
+  also carries d alpha / d u for a linear predictor): every assembly solves
+  the element equations r_alpha(u, alpha) = 0 by a local Newton loop started
+  from the predicted alpha and returns the new state; the condensed residual
+  and tangent are then consistent functions of u alone.
+* Volumetric locking: F-bar with the element-mean deformation gradient
+  (``fbar=True``, default), variationally consistent (symmetric tangent).
+* Element unknowns are stored as q (11, 3): 8 nodal displacements (m) then the
   3 mode amplitudes (m), with a shared "shape gradient" B (nq, 11, 3) (1/m).
 * Deformation gradient F = I + q^T B (3, 3) per quadrature point.
 * Eigenstrain (multiplicative): F = F_e F_s, with

@@ -10,10 +10,10 @@ Why block tridiagonal: every state row (node i, element i) couples only to its
 neighbours, so the Newton matrix I - h gamma J is block tridiagonal with (W x W) blocks.
 `BlockTridiagonal` builds it from 3 W Jacobian-vector products (colouring rows mod 3)
 instead of a dense Jacobian, and solves it by block LU in O(N W^3). It plugs into
-diffrax's VeryChord root finder as a lineax solver, so step control, dense output and
+diffrax's implicit solvers (through optimistix's Newton) as a lineax solver, so step control, dense output and
 event handling stay diffrax's.
 
-Default: Kvaerno3 (ESDIRK 3(2), L-stable, one Jacobian per step) with a PID step-size
+Default: Kvaerno3 (ESDIRK 3(2), L-stable) with Newton iterations and a PI step-size
 controller; Kvaerno5 and implicit Euler are there to check the default against.
 """
 
@@ -27,6 +27,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import lineax as lx
+import optimistix as optx
 import numpy as np
 
 
@@ -96,7 +97,11 @@ class BlockTridiagonal(lx.AbstractLinearSolver):
 def make_solver(name: str, n_blocks: int, width: int):
     """The diffrax solver for `name`, with the block-tridiagonal Newton solve."""
     linsolve = BlockTridiagonal(n_blocks, width)
-    root = diffrax.with_stepsize_controller_tols(diffrax.VeryChord)(linear_solver=linsolve)
+    # Full Newton (a fresh Jacobian each iteration): the stretch/shear directions rotate
+    # with the rod, so diffrax's default VeryChord (one Jacobian per step) diverged at
+    # moderate steps and forced ~10x more, smaller steps (measured: 286 steps with 90
+    # rejected against 28 with 1, over the same 0.1 s of rolling; 5x less wall time).
+    root = diffrax.with_stepsize_controller_tols(optx.Newton)(linear_solver=linsolve)
     if name == "kvaerno3":
         return diffrax.Kvaerno3(root_finder=root)
     if name == "kvaerno5":

@@ -95,7 +95,9 @@ def simulate(scene: Scene, progress: bool = False) -> RodResult:
     jumps = jnp.asarray(jump_ts if jump_ts else [0.0])
     e_ref = _energy_scale(scene)
 
-    ts, ys_all = [0.0], [np.asarray(rod.to_si(y, p))]
+    scales = np.asarray(rod.to_si(jnp.ones((1, p.width)), p))
+    node_mass, inertia = np.asarray(p.node_mass), np.asarray(p.body_inertia)
+    ts, ys_all = [0.0], [np.asarray(y) * scales]
     status, message = "completed", ""
     steps = rejected = 0
     compile_time = 0.0
@@ -111,22 +113,23 @@ def simulate(scene: Scene, progress: bool = False) -> RodResult:
             compile_time = time.perf_counter() - c0  # includes the first chunk's run
         steps += int(ns)
         rejected += int(nr)
+        ys = ys * scales  # to SI, on the host
         finite = np.all(np.isfinite(ys), axis=(1, 2))
         good = int(np.argmin(finite)) if not finite.all() else len(finite)
-        ke = np.asarray(_kinetic(jnp.asarray(ys[:good]), p)) if good else np.zeros(0)
+        ke = _kinetic(ys[:good], node_mass, inertia, p.n)
         runaway = np.nonzero(ke > 100.0 * e_ref)[0]
         if len(runaway):
             good = int(runaway[0])
         for i in range(good):
             ts.append(t0 + (i + 1) * dt_out)
-            ys_all.append(np.asarray(rod.to_si(jnp.asarray(ys[i]), p)))
+            ys_all.append(ys[i])
         if good < len(ys) or not bool(ok):
             status = "failed"
             reason = ("the kinetic energy ran away (more than 100x the scene's energy scale)"
                       if len(runaway) else describe_failure(ok, bool(finite.all())))
             message = f"stopped at t = {ts[-1]:.4g} s: {reason}"
             break
-        y = jnp.asarray(ys[-1])
+        y = jnp.asarray(ys[-1] / scales)
         if bar:
             bar.update(min(run.duration, ts[-1]) - bar.n)
         if run.stop_when_steady:
@@ -152,12 +155,10 @@ def simulate(scene: Scene, progress: bool = False) -> RodResult:
     return res
 
 
-def _kinetic(ys, p):
-    import jax
-
-    from . import rod
-
-    return jax.vmap(lambda yy: rod.energies(0.0, yy, p)[0])(ys)
+def _kinetic(ys, node_mass, inertia, n):
+    """Kinetic energy (J) of SI states ys (k, N+1, W)."""
+    v, w = ys[:, :, 3:6], ys[:, :n, 10:13]
+    return 0.5 * (np.einsum("i,kij->k", node_mass, v**2) + np.einsum("j,kij->k", inertia, w**2))
 
 
 def _energy_scale(scene: Scene) -> float:
