@@ -3,6 +3,7 @@
     stimroll scenes                      list the built-in scenes
     stimroll show NAME                   print a scene as TOML (to copy and edit)
     stimroll run NAME|FILE [--out DIR] [--set key=value ...] [--quiet]
+    stimroll map NAME|FILE --vary KEY=START:STOP:COUNT [--vary ...]
     stimroll fem NAME|FILE ...           the 3D reference (fem3d)
 """
 
@@ -70,6 +71,27 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_map(args) -> int:
+    _enable_compilation_cache()
+    from validation.maps import parse_vary, run_map, write_map
+
+    scene = _scene(args)
+    if not args.vary:
+        raise SceneError("map: give at least one --vary KEY=START:STOP:COUNT")
+    axes = [parse_vary(scene, spec) for spec in args.vary]  # all validated before compute
+    n = 1
+    for a in axes:
+        n *= len(a.values)
+    print(f"map of {scene.name}: {n} scenes, " + ", ".join(
+        f"{a.key} = {a.values[0]:g}..{a.values[-1]:g} {a.unit} ({len(a.values)})" for a in axes))
+    ds = run_map(scene, axes, progress=not args.quiet)
+    out = Path(args.out or Path("runs") / f"{scene.name}-map")
+    files = write_map(ds, out)
+    print(f"run time {ds.attrs['run_time_s']:.1f} s (+ {ds.attrs['compile_time_s']:.1f} s "
+          f"compile and first chunk); wrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
 def cmd_fem(args) -> int:
     try:
         from fem3d.cli import run as fem_run
@@ -98,6 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("scenes", help="list the built-in scenes").set_defaults(fn=cmd_scenes)
     for name, fn, hlp in [("show", cmd_show, "print a scene as TOML"),
                           ("run", cmd_run, "run a scene with the rod model"),
+                          ("map", cmd_map, "parameter map with the rod model (batched)"),
                           ("fem", cmd_fem, "run a scene with the 3D FE reference")]:
         p = sub.add_parser(name, help=hlp)
         p.add_argument("scene", help="built-in scene name or a .toml scene file")
@@ -107,6 +130,10 @@ def build_parser() -> argparse.ArgumentParser:
         if name != "show":
             p.add_argument("--out", help="run directory (default runs/SCENE)")
             p.add_argument("--quiet", action="store_true", help="no progress bar")
+        if name == "map":
+            p.add_argument("--vary", action="append", metavar="KEY=START:STOP:COUNT",
+                           help="a field to vary, e.g. light.angle=30:90:7 (display units: "
+                                "deg, mm, MPa, s) or rod.diameter=0.58,0.76,1.32")
         if name == "fem":
             p.add_argument("--mesh", help="mesh preset: coarse, medium, fine")
             p.add_argument("--resume", action="store_true", help="continue from checkpoints")

@@ -27,7 +27,7 @@ __all__ = [
     "Rod", "Damping", "Ground", "Source", "Push", "Run", "RodModelSettings",
     "Fem3dSettings", "Scene", "SceneError", "load_scene", "scene_from_dict",
     "scene_to_dict", "scene_to_toml", "catalogue", "builtin_scene", "with_updates",
-    "ground_frame",
+    "ground_frame", "display_unit",
 ]
 
 
@@ -174,7 +174,7 @@ class RodModelSettings:
         doc="'kvaerno3' (default), 'kvaerno5', 'implicit_euler' (diffrax, implicit)"))
     rtol: float = _q(1e-4, "", gt=0.0, lt=1.0, doc="relative tolerance of the step control")
     atol: float = _q(1e-6, "", gt=0.0, lt=1.0, doc="absolute tolerance, in scaled units")
-    slip_speed: float = _q(0.02, "", gt=0.0, doc="friction regularisation: slip speed "
+    slip_speed: float = _q(0.002, "", gt=0.0, doc="friction regularisation: slip speed "
                            "scale as a fraction of the reference speed R/t_ref")
     contact_penetration: float = _q(2e-3, "", gt=0.0, lt=0.5, doc="penetration under the "
                                     "rod's own weight as a fraction of R (sets the penalty)")
@@ -441,7 +441,31 @@ def with_updates(scene: Scene, updates: dict[str, Any]) -> Scene:
     return scene_from_dict(d)
 
 
-def _set_path(d: dict, key: str, value: Any) -> None:
+def display_unit(scene: Scene, key: str) -> str:
+    """The unit a dotted scene key is shown in ("light.angle" -> "deg", "rod.length" ->
+    "mm"); raises SceneError if the key is not a scalar scene field."""
+    d = scene_to_dict(scene, units=False)
+    parts = _resolve(d, key)
+    cls: Any = Scene
+    for p in parts:
+        if p.isdigit():
+            continue
+        f = {f.name: f for f in fields(cls)}.get(p)
+        if f is None:
+            raise SceneError(f"{key}: no scene field {p!r}")
+        if p in _LIST_SECTIONS:
+            cls = _LIST_SECTIONS[p]
+        elif is_dataclass(getattr(Scene(), p, None)):
+            cls = type(getattr(Scene(), p))
+        else:
+            if "unit" not in f.metadata:
+                raise SceneError(f"{key}: not a numeric field; it cannot be varied")
+            return f.metadata["display"]
+    raise SceneError(f"{key}: names a section, not a field")
+
+
+def _resolve(d: dict, key: str) -> list[str]:
+    """Dotted key -> path parts, with the light./heat. aliases resolved."""
     parts = key.replace("[", ".").replace("]", "").split(".")
     if parts[0] in _ALIASES:
         kind = parts[0]
@@ -450,6 +474,11 @@ def _set_path(d: dict, key: str, value: Any) -> None:
             raise SceneError(f"{key}: the scene has no {kind} source")
         attr = {"angle": "elevation"}.get(parts[1], parts[1]) if len(parts) > 1 else ""
         parts = ["stimulus", str(idx[0]), attr]
+    return parts
+
+
+def _set_path(d: dict, key: str, value: Any) -> None:
+    parts = _resolve(d, key)
     node: Any = d
     for i, p in enumerate(parts[:-1]):
         if isinstance(node, list):

@@ -9,13 +9,14 @@ early once that is reached. A failed run keeps every state recorded before the f
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .scene import Scene
+from .scene import Scene, SceneError
 
 __all__ = ["RodResult", "simulate", "SimulationError"]
 
@@ -72,6 +73,18 @@ class RodResult:
 def simulate(scene: Scene, progress: bool = False) -> RodResult:
     """Integrate `scene` with the rod model. Raises SimulationError on blow-up (with the
     trajectory up to the last good state attached)."""
+    res = simulate_batch([scene], progress=progress)[0]
+    if res.status == "failed":
+        raise SimulationError(f"{scene.name}: {res.message}", res)
+    return res
+
+
+def simulate_batch(scenes: list[Scene], progress: bool = False) -> list[RodResult]:
+    """Integrate several scenes of the same structure at once (jax.vmap over the
+    parameters): same element count, same kinds and numbers of sources and pushes, same
+    run settings; the values (sizes, moduli, angles, amplitudes, times...) may differ.
+    Failed members are returned with status "failed" and their good part, not raised.
+    """
     import jax
     import jax.numpy as jnp
 
@@ -79,80 +92,132 @@ def simulate(scene: Scene, progress: bool = False) -> RodResult:
     from .integrate import describe_failure, make_chunk
     from .measures import rolling_measures, steady_change
 
-    p = rod.make_params(scene)
-    y = rod.initial_state(scene, p)
-    T = float(p.t_scale)
-    run = scene.run
+    params = [rod.make_params(s) for s in scenes]
+    _check_same_structure(scenes, params)
+    p0, s0 = params[0], scenes[0]
+    B = len(scenes)
+    P = jax.tree.map(lambda *a: jnp.stack(a), *params)
+    Y = jnp.stack([rod.initial_state(s, p) for s, p in zip(scenes, params)])
+    T = np.array([float(p.t_scale) for p in params])
+    run = s0.run
     dt_out = run.output_interval
     chunk_time = max(dt_out, min(run.duration / 20, run.steady_window / 2))
     n_out = max(1, int(round(chunk_time / dt_out)))
     n_chunks = int(math.ceil(run.duration / (n_out * dt_out) - 1e-9))
-    jump_ts = sorted({t / T for src in scene.stimulus for t, _ in src.schedule if t > 0}
-                     | {t / T for pu in scene.push for t in (pu.start, pu.start + pu.duration)})
-    m = scene.rod_model
-    chunk = make_chunk(rod.vector_field, m.integrator, p.n + 1, p.width, m.rtol, m.atol,
-                       len(jump_ts), n_out)
-    jumps = jnp.asarray(jump_ts if jump_ts else [0.0])
-    e_ref = _energy_scale(scene)
+    jump_ts = [_jump_times(s) for s in scenes]
+    n_jumps = len(jump_ts[0])
+    jumps = jnp.asarray([[t / Tb for t in j] or [0.0] for j, Tb in zip(jump_ts, T)])
+    m = s0.rod_model
+    chunk = _batched_chunk(make_chunk(rod.vector_field, m.integrator, p0.n + 1, p0.width,
+                                      m.rtol, m.atol, n_jumps, n_out))
+    scales = np.stack([np.asarray(rod.to_si(jnp.ones((1, p.width)), p))[0] for p in params])
+    e_ref = np.array([_energy_scale(s) for s in scenes])
 
-    scales = np.asarray(rod.to_si(jnp.ones((1, p.width)), p))
-    node_mass, inertia = np.asarray(p.node_mass), np.asarray(p.body_inertia)
-    ts, ys_all = [0.0], [np.asarray(y) * scales]
-    status, message = "completed", ""
-    steps = rejected = 0
+    ts = [0.0]
+    traj = [np.asarray(Y) * scales[:, None, :]]  # each (B, N+1, W), SI
+    status = ["completed"] * B
+    message = [""] * B
+    stop = np.full(B, -1)  # index of the last good record of members that stopped
+    steps = np.zeros(B, int)
+    rejected = np.zeros(B, int)
     compile_time = 0.0
     t0_wall = time.perf_counter()
     bar = _progress(progress, run.duration)
-    dt0 = 1e-3 * chunk_time / T
+    dt0 = jnp.asarray(1e-3 * chunk_time / T)
     for k in range(n_chunks):
         t0 = k * n_out * dt_out
         c0 = time.perf_counter()
-        ys, ok, ns, nr = chunk(t0 / T, dt_out / T, y, dt0, p, jumps)
-        ys = np.asarray(ys)
+        ys, ok, ns, nr = chunk(jnp.asarray(t0 / T), jnp.asarray(dt_out / T), Y, dt0, P, jumps)
+        ys, ok = np.asarray(ys), np.asarray(ok)
         if k == 0:
             compile_time = time.perf_counter() - c0  # includes the first chunk's run
-        steps += int(ns)
-        rejected += int(nr)
-        ys = ys * scales  # to SI, on the host
-        finite = np.all(np.isfinite(ys), axis=(1, 2))
-        good = int(np.argmin(finite)) if not finite.all() else len(finite)
-        ke = _kinetic(ys[:good], node_mass, inertia, p.n)
-        runaway = np.nonzero(ke > 100.0 * e_ref)[0]
-        if len(runaway):
-            good = int(runaway[0])
-        for i in range(good):
+        active = stop < 0
+        steps += np.where(active, np.asarray(ns), 0)
+        rejected += np.where(active, np.asarray(nr), 0)
+        ys = ys * scales[:, None, None, :]  # (B, n_out, N+1, W) in SI, on the host
+        for i in range(n_out):
             ts.append(t0 + (i + 1) * dt_out)
-            ys_all.append(ys[i])
-        if good < len(ys) or not bool(ok):
-            status = "failed"
-            reason = ("the kinetic energy ran away (more than 100x the scene's energy scale)"
-                      if len(runaway) else describe_failure(ok, bool(finite.all())))
-            message = f"stopped at t = {ts[-1]:.4g} s: {reason}"
-            break
-        y = jnp.asarray(ys[-1] / scales)
+            traj.append(ys[:, i])
+        n_rec = len(ts)
+        for b in np.nonzero(active)[0]:
+            finite = np.all(np.isfinite(ys[b]), axis=(1, 2))
+            good = int(np.argmin(finite)) if not finite.all() else n_out
+            ke = _kinetic(ys[b, :good], np.asarray(params[b].node_mass),
+                          np.asarray(params[b].body_inertia), p0.n)
+            runaway = np.nonzero(ke > 100.0 * e_ref[b])[0]
+            if len(runaway):
+                good = int(runaway[0])
+            if good < n_out or not ok[b]:
+                stop[b] = n_rec - 1 - (n_out - good)
+                reason = ("the kinetic energy ran away (more than 100x the scene's energy "
+                          "scale)" if len(runaway) else describe_failure(ok[b], finite.all()))
+                status[b] = "failed"
+                message[b] = f"stopped at t = {ts[stop[b]]:.4g} s: {reason}"
+            elif run.stop_when_steady:
+                cl = np.array([r[b, :, :3] for r in traj])
+                if steady_change(np.array(ts), cl, scenes[b]) < run.steady_tolerance:
+                    stop[b] = n_rec - 1
+                    status[b], message[b] = "steady", f"velocity steady at t = {ts[-1]:.4g} s"
         if bar:
             bar.update(min(run.duration, ts[-1]) - bar.n)
-        if run.stop_when_steady:
-            tt, cl = np.array(ts), np.array(ys_all)[:, :, :3]
-            if steady_change(tt, cl, scene) < run.steady_tolerance:
-                status, message = "steady", f"velocity steady at t = {ts[-1]:.4g} s"
-                break
+        if np.all(stop >= 0):
+            break
+        # a failed member restarts each chunk from its last good state (its results are
+        # already cut there); finite input keeps the batch's solver healthy
+        Y = jnp.asarray(np.where(np.isfinite(ys[:, -1]), ys[:, -1], traj[0])
+                        / scales[:, None, :])
     if bar:
         bar.close()
     run_time = time.perf_counter() - t0_wall - compile_time
-    Y = np.array(ys_all)
-    t = np.array(ts)
-    keep = t <= run.duration + 1e-9 * run.duration
-    t, Y = t[keep], Y[keep]
-    N = p.n
-    res = RodResult(scene=scene, t=t, x=Y[:, :, 0:3], v=Y[:, :, 3:6], q=Y[:, :N, 6:10], omega=Y[:, :N, 10:13],
-                    status=status, message=message, compile_time=compile_time,
-                    run_time=run_time, steps=steps, rejected_steps=rejected)
-    if len(t) >= 2:
-        res.measures = rolling_measures(t, res.x, scene, spin=res.spin)
-    if status == "failed":
-        raise SimulationError(f"{scene.name}: {message}", res)
-    return res
+    t_all = np.array(ts)
+    Y_all = np.stack(traj, axis=1)  # (B, n, N+1, W)
+    N = p0.n
+    results = []
+    for b, scene in enumerate(scenes):
+        last = stop[b] if stop[b] >= 0 else len(t_all) - 1
+        keep = (np.arange(len(t_all)) <= last) & (t_all <= run.duration * (1 + 1e-9))
+        t, Yb = t_all[keep], Y_all[b, keep]
+        res = RodResult(scene=scene, t=t, x=Yb[:, :, 0:3], v=Yb[:, :, 3:6],
+                        q=Yb[:, :N, 6:10], omega=Yb[:, :N, 10:13], status=status[b],
+                        message=message[b], compile_time=compile_time, run_time=run_time,
+                        steps=int(steps[b]), rejected_steps=int(rejected[b]))
+        if len(t) >= 2:
+            res.measures = rolling_measures(t, res.x, scene, spin=res.spin)
+        results.append(res)
+    return results
+
+
+def _jump_times(scene: Scene) -> list[float]:
+    """Times (s) where a schedule or push changes slope: the step control stops there."""
+    return sorted({t for src in scene.stimulus for t, _ in src.schedule if t > 0}
+                  | {t for pu in scene.push for t in (pu.start, pu.start + pu.duration)})
+
+
+@functools.lru_cache(maxsize=32)
+def _batched_chunk(chunk):
+    import jax
+
+    return jax.jit(jax.vmap(chunk, in_axes=(0, 0, 0, 0, 0, 0)))
+
+
+def _check_same_structure(scenes, params) -> None:
+    from dataclasses import fields as dc_fields
+
+    ref_scene, ref = scenes[0], params[0]
+    static = [f.name for f in dc_fields(ref) if f.metadata.get("static")]
+    for s, p in zip(scenes[1:], params[1:]):
+        for name in static:
+            if getattr(p, name) != getattr(ref, name):
+                raise SceneError(f"scenes {ref_scene.name!r} and {s.name!r} differ in "
+                                 f"structure ({name}); a batch needs the same structure")
+        if s.run != ref_scene.run or s.rod_model.integrator != ref_scene.rod_model.integrator \
+                or (s.rod_model.rtol, s.rod_model.atol) != (ref_scene.rod_model.rtol,
+                                                            ref_scene.rod_model.atol):
+            raise SceneError(f"scenes {ref_scene.name!r} and {s.name!r} differ in run or "
+                             "integrator settings; a batch needs the same")
+        if len(_jump_times(s)) != len(_jump_times(ref_scene)):
+            raise SceneError(f"scenes {ref_scene.name!r} and {s.name!r} have different "
+                             "numbers of schedule points; a batch needs the same")
 
 
 def _kinetic(ys, node_mass, inertia, n):

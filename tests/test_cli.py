@@ -37,3 +37,34 @@ def test_run_writes_summary_trajectory_and_plots(capsys, tmp_path):
     assert summary["simulated_time"] == 0.1 or abs(summary["simulated_time"] - 0.1) < 1e-9
     for f in ("trajectory.npz", "cm_path.png", "snapshots.png", "scene.toml"):
         assert (out / f).stat().st_size > 0
+
+
+def test_map_rejects_bad_vary_before_compute(capsys):
+    assert main(["map", "light-angle", "--vary", "rod.colour=1:2:3", "--quiet"]) == 2
+    assert "no scene field 'colour'" in capsys.readouterr().err
+    assert main(["map", "light-angle", "--vary", "light.angle=0:90:0", "--quiet"]) == 2
+    assert "is empty" in capsys.readouterr().err
+    assert main(["map", "light-angle", "--vary", "rod.diameter=-1,1", "--quiet"]) == 2
+    assert "rod.diameter: must be greater than 0" in capsys.readouterr().err
+
+
+def test_map_tiny(tmp_path, capsys):
+    """A 2-point map equals the single runs of its points (batching changes nothing)."""
+    import xarray as xr
+
+    from rodmodel import simulate
+    from rodmodel.scene import builtin_scene, with_updates
+
+    sets = ["rod_model.n_elements=16", "run.duration='0.1 s'", "run.stop_when_steady=false"]
+    args = ["map", "light-angle", "--vary", "light.angle=40,60", "--out", str(tmp_path),
+            "--quiet"]
+    for s in sets:
+        args += ["--set", s]
+    assert main(args) == 0
+    ds = xr.open_dataset(tmp_path / "map.nc")
+    assert (tmp_path / "map.csv").exists() and (tmp_path / "map.png").exists()
+    single = simulate(with_updates(builtin_scene("light-angle"), {
+        "rod_model.n_elements": 16, "run.duration": "0.1 s", "run.stop_when_steady": False,
+        "light.angle": "40 deg"}))
+    v = float(ds["steady_velocity"].sel({"light.angle": 40.0}))
+    assert abs(v - single.measures["steady_velocity"]) <= 1e-6 * abs(v)
