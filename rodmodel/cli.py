@@ -4,6 +4,7 @@
     stimroll show NAME                   print a scene as TOML (to copy and edit)
     stimroll run NAME|FILE [--out DIR] [--set key=value ...] [--quiet]
     stimroll map NAME|FILE --vary KEY=START:STOP:COUNT [--vary ...]
+    stimroll figures [fig11 ...] [--quick]  regenerate the paper's figures
     stimroll fem NAME|FILE ...           the 3D reference (fem3d)
 """
 
@@ -92,6 +93,20 @@ def cmd_map(args) -> int:
     return 0
 
 
+def cmd_figures(args) -> int:
+    _enable_compilation_cache()
+    from figures import FIGURES, make
+
+    names = args.names or sorted(FIGURES)
+    unknown = [n for n in names if n not in FIGURES]
+    if unknown:
+        raise SceneError(f"figures: unknown {unknown}; figures: {sorted(FIGURES)}")
+    out = Path(args.out or "figures/out")
+    for name in names:
+        print(f"{name}: {make(name, out, quick=args.quick)}", flush=True)
+    return 0
+
+
 def cmd_fem(args) -> int:
     try:
         from fem3d.cli import run as fem_run
@@ -118,6 +133,11 @@ def build_parser() -> argparse.ArgumentParser:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
     sub.add_parser("scenes", help="list the built-in scenes").set_defaults(fn=cmd_scenes)
+    fig = sub.add_parser("figures", help="regenerate the paper's figures from our models")
+    fig.add_argument("names", nargs="*", help="fig03 ... fig13 (default: all)")
+    fig.add_argument("--quick", action="store_true", help="reduced settings (seconds)")
+    fig.add_argument("--out", help="output folder (default figures/out)")
+    fig.set_defaults(fn=cmd_figures)
     for name, fn, hlp in [("show", cmd_show, "print a scene as TOML"),
                           ("run", cmd_run, "run a scene with the rod model"),
                           ("map", cmd_map, "parameter map with the rod model (batched)"),

@@ -1,0 +1,15 @@
+"""Fig. 3: light at 45 deg bends the rod toward the light (paper Fig. 3). Rod-model snapshots."""
+
+from pathlib import Path
+
+from figures.common import snapshots
+
+
+def make(out=Path("figures/out"), quick=False):
+    return snapshots("fig03", "fig3-static-bend", Path(out), quick=quick, title="light at 45 deg bends the rod toward the light (paper Fig. 3)")
+
+
+if __name__ == "__main__":
+    import sys
+
+    print(make(quick="--quick" in sys.argv))

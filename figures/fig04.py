@@ -1,0 +1,15 @@
+"""Fig. 4: rolls toward the light, concave side first (paper Fig. 4). Rod-model snapshots."""
+
+from pathlib import Path
+
+from figures.common import snapshots
+
+
+def make(out=Path("figures/out"), quick=False):
+    return snapshots("fig04", "phototropic-flat", Path(out), quick=quick, title="rolls toward the light, concave side first (paper Fig. 4)")
+
+
+if __name__ == "__main__":
+    import sys
+
+    print(make(quick="--quick" in sys.argv))

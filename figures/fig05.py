@@ -1,0 +1,15 @@
+"""Fig. 5: climbs a 5 deg slope toward the light (paper Fig. 5). Rod-model snapshots."""
+
+from pathlib import Path
+
+from figures.common import snapshots
+
+
+def make(out=Path("figures/out"), quick=False):
+    return snapshots("fig05", "phototropic-incline", Path(out), quick=quick, title="climbs a 5 deg slope toward the light (paper Fig. 5)")
+
+
+if __name__ == "__main__":
+    import sys
+
+    print(make(quick="--quick" in sys.argv))

@@ -1,0 +1,15 @@
+"""Fig. 6: 2/3 lit: turns clockwise while rolling (paper Fig. 6: about 45 deg). Rod-model snapshots."""
+
+from pathlib import Path
+
+from figures.common import snapshots
+
+
+def make(out=Path("figures/out"), quick=False):
+    return snapshots("fig06", "steering", Path(out), quick=quick, title="2/3 lit: turns clockwise while rolling (paper Fig. 6: about 45 deg)")
+
+
+if __name__ == "__main__":
+    import sys
+
+    print(make(quick="--quick" in sys.argv))

@@ -1,0 +1,15 @@
+"""Fig. 8: heat, then light from the right: slows, reverses (paper Fig. 8). Rod-model snapshots."""
+
+from pathlib import Path
+
+from figures.common import snapshots
+
+
+def make(out=Path("figures/out"), quick=False):
+    return snapshots("fig08", "backward-rolling", Path(out), quick=quick, title="heat, then light from the right: slows, reverses (paper Fig. 8)")
+
+
+if __name__ == "__main__":
+    import sys
+
+    print(make(quick="--quick" in sys.argv))
