@@ -44,11 +44,17 @@ def velocity_curve(name: str, scene_name: str, vary: str, xlabel: str, out: Path
     ax.plot(x, v, "o-", label="stimroll rod model")
     for i, (px, pv, lab) in enumerate(paper_points):
         ax.plot([px], [pv], "r*", ms=12, label=lab if i == 0 else None)
+    path = _finish_velocity_plot(plt, fig, ax, name, xlabel, quick, paper_note, out)
+    ds.to_dataframe().to_csv(out / f"{name}.csv")
+    return path
+
+
+def _finish_velocity_plot(plt, fig, ax, name, xlabel, quick, note, out: Path) -> Path:
     ax.set_xlabel(xlabel)
     ax.set_ylabel("steady rolling velocity (mm/s)")
     ax.set_title(f"{name}" + (" (quick settings)" if quick else ""))
-    if paper_note:
-        ax.text(0.02, 0.02, paper_note, transform=ax.transAxes, fontsize=7, va="bottom")
+    if note:
+        ax.text(0.02, 0.02, note, transform=ax.transAxes, fontsize=7, va="bottom")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -56,7 +62,6 @@ def velocity_curve(name: str, scene_name: str, vary: str, xlabel: str, out: Path
     path = out / f"{name}.png"
     fig.savefig(path, dpi=120)
     plt.close(fig)
-    ds.to_dataframe().to_csv(out / f"{name}.csv")
     return path
 
 
@@ -77,18 +82,8 @@ def curvature_curves(name: str, scene_name: str, diameters_mm, amplitudes, out: 
         v = np.asarray(ds["steady_velocity"]) * 1e3
         ax.plot(rc, v, "o-", label=f"D = {D} mm")
         rows += [(D, a, r, vv) for a, r, vv in zip(amplitudes, rc, v)]
-    ax.set_xlabel("radius of curvature (mm)")
-    ax.set_ylabel("steady rolling velocity (mm/s)")
-    ax.set_title(f"{name}" + (" (quick settings)" if quick else ""))
-    if note:
-        ax.text(0.02, 0.02, note, transform=ax.transAxes, fontsize=7, va="bottom")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / f"{name}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    path = _finish_velocity_plot(plt, fig, ax, name, "radius of curvature (mm)", quick, note,
+                                 out)
     np.savetxt(out / f"{name}.csv", np.array(rows), delimiter=",",
                header="diameter_mm,amplitude,radius_of_curvature_mm,steady_velocity_mm_s")
     return path

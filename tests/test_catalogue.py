@@ -36,7 +36,8 @@ def test_rolls_toward_the_light(light60):
     "axis, and the Kelvin-Voigt lag lets it tip); round-off alone starts it rolling after "
     "~0.65 s (growth ~50/s). See the issue note."))
 def test_light_from_above_does_not_self_start(light60):
-    r90 = run("light-angle", **{"run.duration": "0.8 s", "light.angle": "90 deg"})
+    # 2 s: long enough for the instability to show from round-off
+    r90 = run("light-angle", **{"run.duration": "2 s", "light.angle": "90 deg"})
     assert abs(r90.measures["steady_velocity"]) < 0.01 * light60.measures["steady_velocity"]
 
 
