@@ -104,3 +104,16 @@ def steady_change(t: np.ndarray, centreline: np.ndarray, scene: Scene) -> float:
     va, vb = slope(t[a], g[a]), slope(t[b], g[b])
     scale = max(float(np.linalg.norm(vb)), 1e-3 * scene.rod.radius / w)
     return float(np.linalg.norm(vb - va)) / scale
+
+
+def energy_scale(scene: Scene, mass: float | None = None) -> float:
+    """Largest energy the scene can plausibly hold (J): weight over the length, the
+    bending energy of the strongest eigen-curvature, and the pushes' kinetic energy.
+    Both models call a kinetic energy of 100x this a blow-up, not physics."""
+    r = scene.rod
+    m = r.mass if mass is None else mass
+    g_eff = max(scene.ground.gravity, 1.0)
+    amp = max([abs(s.amplitude) for s in scene.stimulus], default=0.0)
+    bend = r.youngs_modulus * r.second_moment * (amp / r.radius) ** 2 * r.length
+    push = sum(0.5 * m * float(np.dot(pu.delta_v, pu.delta_v)) for pu in scene.push)
+    return m * g_eff * r.length + bend + push

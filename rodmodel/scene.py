@@ -186,6 +186,22 @@ class Fem3dSettings:
 
     mesh: str = field(default="medium", metadata=dict(doc="mesh preset: coarse/medium/fine"))
     time_step: float = _q(0.0, "s", ge=0.0, doc="initial time step; 0 = automatic")
+    max_time_step: float = _q(0.0, "s", ge=0.0, doc="largest time step; 0 = output interval")
+    rho_inf: float = _q(0.8, "", ge=0.0, le=1.0, doc="generalized-alpha spectral radius at "
+                        "infinite frequency (1 = no numerical dissipation)")
+    rtol: float = _q(1e-6, "", gt=0.0, lt=1.0, doc="Newton tolerance relative to the scene's "
+                     "force scale")
+    contact_penetration: float = _q(2e-3, "", gt=0.0, lt=0.5, doc="penetration under the "
+                                    "rod's own weight as a fraction of R (sets the penalty)")
+    stick_ratio: float = _q(1.0, "", gt=0.0, doc="tangential (stick) penalty relative to the "
+                            "normal penalty")
+    contact_points: int = field(default=8, metadata=dict(
+        doc="contact sample points around each lateral facet"))
+    max_travel: float = _q(0.05, "", gt=0.0, le=1.0, doc="largest nodal travel per step as a "
+                           "fraction of R")
+    checkpoint_every: int = field(default=10, metadata=dict(doc="outputs between checkpoints"))
+    write_fields: bool = field(default=True, metadata=dict(doc="write ParaView fields (VTU)"))
+    field_every: int = field(default=1, metadata=dict(doc="outputs between field files"))
 
 
 @dataclass(frozen=True)
@@ -244,6 +260,10 @@ def _validate_scene(s: Scene) -> None:
     if m.integrator not in _INTEGRATORS:
         raise SceneError(f"rod_model.integrator: must be one of {_INTEGRATORS}, "
                          f"got {m.integrator!r}")
+    for name in ("contact_points", "checkpoint_every", "field_every"):
+        v = getattr(s.fem3d, name)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise SceneError(f"fem3d.{name}: need a positive integer, got {v!r}")
     if s.run.output_interval > s.run.duration:
         raise SceneError("run.output_interval: longer than run.duration; make it shorter")
     if s.rod.length < 2 * s.rod.diameter:

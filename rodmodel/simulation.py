@@ -90,7 +90,7 @@ def simulate_batch(scenes: list[Scene], progress: bool = False) -> list[RodResul
 
     from . import rod
     from .integrate import describe_failure, make_chunk
-    from .measures import rolling_measures, steady_change
+    from .measures import energy_scale, rolling_measures, steady_change
 
     params = [rod.make_params(s) for s in scenes]
     _check_same_structure(scenes, params)
@@ -111,7 +111,7 @@ def simulate_batch(scenes: list[Scene], progress: bool = False) -> list[RodResul
     chunk = _batched_chunk(make_chunk(rod.vector_field, m.integrator, p0.n + 1, p0.width,
                                       m.rtol, m.atol, n_jumps, n_out))
     scales = np.stack([np.asarray(rod.to_si(jnp.ones((1, p.width)), p))[0] for p in params])
-    e_ref = np.array([_energy_scale(s) for s in scenes])
+    e_ref = np.array([energy_scale(s) for s in scenes])
 
     ts = [0.0]
     traj = [np.asarray(Y) * scales[:, None, :]]  # each (B, N+1, W), SI
@@ -224,18 +224,6 @@ def _kinetic(ys, node_mass, inertia, n):
     """Kinetic energy (J) of SI states ys (k, N+1, W)."""
     v, w = ys[:, :, 3:6], ys[:, :n, 10:13]
     return 0.5 * (np.einsum("i,kij->k", node_mass, v**2) + np.einsum("j,kij->k", inertia, w**2))
-
-
-def _energy_scale(scene: Scene) -> float:
-    """Largest energy the scene can plausibly hold (J): weight over the length plus the
-    bending energy of the strongest eigen-curvature; a kinetic energy 100x this is a
-    blow-up, not physics."""
-    r = scene.rod
-    g_eff = max(scene.ground.gravity, 1.0)
-    amp = max([abs(s.amplitude) for s in scene.stimulus], default=0.0)
-    bend = r.youngs_modulus * r.second_moment * (amp / r.radius) ** 2 * r.length
-    push = sum(0.5 * r.mass * float(np.dot(pu.delta_v, pu.delta_v)) for pu in scene.push)
-    return r.mass * g_eff * r.length + bend + push
 
 
 def _progress(enabled: bool, total: float):

@@ -1,0 +1,665 @@
+"""Implicit dynamics: generalized-alpha (Chung & Hulbert 1993) with force
+averaging, consistent mass, Kelvin-Voigt damping, gravity/pushes, frictional
+plane contact and the Eulerian stimulus eigenstrain.
+
+Time stepping from t_n to t_{n+1} = t_n + dt, unknown u_{n+1} (Newmark):
+
+    a_{n+1} = (u_{n+1} - u_n - dt v_n) / (beta dt^2) - (1/(2 beta) - 1) a_n
+    v_{n+1} = v_n + dt ((1 - gamma) a_n + gamma a_{n+1})
+
+and the balance, forces averaged between the two ends of the step,
+
+    M ((1 - a_m) a_{n+1} + a_m a_n) + (1 - a_f) G_{n+1} + a_f G_n = 0,
+    G = f_int(u, v) + f_contact(u) - f_ext(t),
+
+with a_m = (2 rho_inf - 1)/(rho_inf + 1), a_f = rho_inf/(rho_inf + 1),
+gamma = 1/2 - a_m + a_f, beta = (1 - a_m + a_f)^2 / 4 (second order,
+unconditionally stable for linear problems, high-frequency spectral radius
+rho_inf; rho_inf = 1 is the energy-conserving trapezoidal rule).  G_n is
+stored in the state, so the state at t_{n+1} is complete and consistent
+(mode amplitudes, contact tractions, stresses all at u_{n+1}).
+
+* f_int: hex8 with incompatible modes + F-bar (:mod:`fem3d.kernels`), elastic
+  plus the Kelvin-Voigt viscous force at the Newmark velocity; the 9 mode
+  amplitudes per element get their own Newmark rates (massless), so the
+  viscous stress acts on the rate of the total (enhanced) strain.
+* f_ext = M (g + a_push(t)) (the consistent mass times a uniform acceleration
+  is the consistent body load).
+* Eigenstrain: the Eulerian field of :func:`rodmodel.stimulus.point_eigenstrain`
+  evaluated at the current quadrature points, with section centres (volume-
+  weighted centroids of the quadrature points of each axial Gauss station) and
+  axes (central differences of those centres) of the current Newton iterate:
+  the residual at an iterate uses the field of that iterate (so the converged
+  state is exact), the tangent omits d eps / d u (lagged by one iteration).
+  With a response time tau_r > 0 the material eigenstrain relaxes exactly for
+  a field held over the step: eps_{n+1} = f + (eps_n - f) exp(-dt / tau_r).
+* Newton with a backtracking line search on ||r||, modified Newton (the
+  factorization is kept across iterations and steps while the residual falls
+  at least by ``reuse_ratio`` per iteration, refreshed otherwise, invalidated
+  when dt changes), step halving on non-convergence, growth by ``grow`` after
+  ``easy_steps`` steps that converged in <= ``easy_iterations`` iterations, and
+  :class:`ConvergenceError` below ``dt_min``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from . import kernels as kn
+from .contact import ContactLaw, ContactState, ContactSurface, contact_law
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+try:  # pragma: no cover - platform dependent
+    import pypardiso as _pypardiso
+except Exception:  # noqa: BLE001
+    _pypardiso = None
+
+__all__ = ["GeneralizedAlpha", "DynState", "StepStats", "ConvergenceError", "Factorization",
+           "DynamicModel", "Integrator", "StepControl"]
+
+
+class ConvergenceError(RuntimeError):
+    """The time step fell below the floor without Newton converging; ``t``,
+    ``dt`` and ``residual`` say where."""
+
+    def __init__(self, msg, t, dt, residual):
+        super().__init__(msg)
+        self.t, self.dt, self.residual = t, dt, residual
+
+
+@dataclass(frozen=True)
+class GeneralizedAlpha:
+    """Chung-Hulbert parameters from the high-frequency spectral radius rho_inf in [0, 1]."""
+
+    rho_inf: float = 0.8
+
+    def __post_init__(self):
+        if not 0.0 <= self.rho_inf <= 1.0:
+            raise ValueError(f"rho_inf must be in [0, 1], got {self.rho_inf}")
+
+    @property
+    def alpha_m(self):
+        return (2 * self.rho_inf - 1) / (self.rho_inf + 1)
+
+    @property
+    def alpha_f(self):
+        return self.rho_inf / (self.rho_inf + 1)
+
+    @property
+    def gamma(self):
+        return 0.5 - self.alpha_m + self.alpha_f
+
+    @property
+    def beta(self):
+        return 0.25 * (1 - self.alpha_m + self.alpha_f) ** 2
+
+
+class Factorization:
+    """LU of a CSR matrix on a fixed pattern, reusable for many solves:
+    pypardiso (MKL, symbolic analysis kept across refactorizations) when it
+    imports, SuperLU otherwise."""
+
+    def __init__(self):
+        self._ps = _pypardiso.PyPardisoSolver(mtype=11) if _pypardiso is not None else None
+        self._analysed = False
+        self.A = None
+        self._lu = None
+        self.count = 0
+
+    def factorize(self, A: sp.csr_matrix):
+        self.A = A
+        self.count += 1
+        if self._ps is not None:
+            A.sort_indices()
+            self._ps.set_iparm(12, 0)
+            self._ps.set_phase(22 if self._analysed else 12)
+            self._ps._call_pardiso(A, np.zeros((A.shape[0], 1)))
+            self._analysed = True
+        else:
+            self._lu = spla.splu(A.tocsc())
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        if self._ps is not None:
+            self._ps.set_phase(33)
+            return np.asarray(self._ps._call_pardiso(self.A, np.asfortranarray(b[:, None])))[:, 0]
+        return self._lu.solve(b)
+
+    def release(self):
+        if self._ps is not None and self._analysed:
+            self._ps.free_memory(everything=True)
+            self._analysed = False
+
+
+@dataclass
+class DynState:
+    """Complete time-step state (numpy arrays, SI).
+
+    t (s); u, v, a (ndof,) displacement (m), velocity, acceleration;
+    modes: :class:`fem3d.kernels.ModeState` at u; mode_v, mode_a (ne, 9)
+    mode-amplitude rates; eps (ne, nq) material eigenstrain; contact:
+    :class:`fem3d.contact.ContactState`; G (ndof,) the force vector
+    f_int + f_contact - f_ext at t (force averaging); pressure (nf, np)
+    contact pressure at the contact points (Pa, output)."""
+
+    t: float
+    u: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    modes: kn.ModeState
+    mode_v: np.ndarray
+    mode_a: np.ndarray
+    eps: np.ndarray
+    contact: Optional[ContactState]
+    G: np.ndarray
+    pressure: Optional[np.ndarray] = None
+
+    def arrays(self) -> dict:
+        """Flat dict of numpy arrays (checkpoint)."""
+        d = dict(t=np.float64(self.t), u=self.u, v=self.v, a=self.a,
+                 mode_u=np.asarray(self.modes.u), mode_alpha=np.asarray(self.modes.alpha),
+                 mode_v=self.mode_v, mode_a=self.mode_a, eps=self.eps, G=self.G)
+        if self.contact is not None:
+            d["contact_tau"] = self.contact.tau
+            d["pressure"] = self.pressure
+        return d
+
+    @classmethod
+    def from_arrays(cls, d, n_elements: int) -> "DynState":
+        u = np.asarray(d["mode_u"])
+        modes = kn.ModeState(jnp.asarray(u), jnp.asarray(d["mode_alpha"]),
+                             jnp.zeros((n_elements, 3 * kn.N_MODES, 3 * kn.N_NODES)))
+        contact = ContactState(np.asarray(d["contact_tau"])) if "contact_tau" in d else None
+        return cls(float(d["t"]), np.asarray(d["u"]), np.asarray(d["v"]), np.asarray(d["a"]),
+                   modes, np.asarray(d["mode_v"]), np.asarray(d["mode_a"]), np.asarray(d["eps"]),
+                   contact, np.asarray(d["G"]),
+                   np.asarray(d["pressure"]) if "pressure" in d else None)
+
+
+@dataclass
+class StepStats:
+    steps: int = 0
+    rejected: int = 0
+    iterations: int = 0
+    factorizations: int = 0
+    assemblies: int = 0
+    time_assembly: float = 0.0
+    time_contact: float = 0.0
+    time_factor: float = 0.0
+    time_solve: float = 0.0
+    time_eps: float = 0.0
+
+
+def _viscous_piola(H, Hdot, mat):
+    """Kelvin-Voigt first Piola stress F S_v (3, 3) at one point from H = F - I
+    and its rate (module doc of :mod:`fem3d.kernels`)."""
+    F = jnp.eye(3) + H
+    FtFd = F.T @ Hdot
+    Ed = 0.5 * (FtFd + FtFd.T)
+    Sv = mat.beta * (mat.lam * jnp.trace(Ed) * jnp.eye(3) + 2.0 * mat.mu * Ed)
+    return F @ Sv
+
+
+def _dyn_system(visc: bool):
+    """Element system elastic + Kelvin-Voigt viscous at the Newmark rate
+    qdot = c (q - q_n) + w; eargs = (eps, q_n, w), params = (mat, c).
+
+    The viscous part is structured like the elastic one: per quadrature point
+    P_v(H, c (H - H_n) + W) with its 9 x 9 total derivative from jax.jacfwd,
+    contracted with the shape gradients (same result as
+    :func:`fem3d.kernels.element_viscous_residual` and its jacfwd, much cheaper)."""
+    def system(q, geo, eargs, params):
+        eps, qn, w = eargs
+        mat, c = params
+        r, K = kn.element_elastic_system(q, geo, eps, mat, True)
+        if visc:
+            B = geo.B
+            H = jnp.einsum("ai,qak->qik", q, B)
+            Hn = jnp.einsum("ai,qak->qik", qn, B)
+            W = jnp.einsum("ai,qak->qik", w, B)
+            pv = lambda H_, Hn_, W_: _viscous_piola(H_, c * (H_ - Hn_) + W_, mat)
+            P = jax.vmap(pv)(H, Hn, W)
+            D = jax.vmap(jax.jacfwd(pv))(H, Hn, W)  # (nq, 3, 3, 3, 3)
+            wd = geo.wdet
+            rv = jnp.einsum("q,qik,qak->ai", wd, P, B)
+            Kv = jnp.einsum("q,qak,qikjl,qbl->aibj", wd, B, D, B)
+            n = 3 * kn.N_Q
+            r = r + rv.reshape(n)
+            K = K + Kv.reshape(n, n)
+        return r, K
+    return system
+
+
+_ASSEMBLERS = {}
+
+
+def _assembler(visc: bool):
+    if visc not in _ASSEMBLERS:
+        _ASSEMBLERS[visc] = kn.make_assembler(_dyn_system(visc))
+    return _ASSEMBLERS[visc]
+
+
+@jax.jit
+def _energy(u, alpha, geometry, edofs, eps, mat):
+    q = jnp.concatenate([u[edofs].reshape(-1, kn.N_NODES, 3), alpha], axis=1)
+    return jnp.sum(jax.vmap(kn.element_energy, in_axes=(0, 0, 0, None))(q, geometry, eps, mat))
+
+
+class DynamicModel:
+    """The spatial model of a scene: mesh, material, mass, loads, contact and
+    stimulus, with the lab-frame reference coordinates of the mesh.
+
+    Parameters
+    ----------
+    mesh : skfem.MeshHex in lab coordinates (reference configuration)
+    mat : kernels.Material (beta = Kelvin-Voigt time)
+    rho : density (kg/m^3)
+    gravity : (3,) lab gravity vector (m/s^2)
+    law : ContactLaw or None (no ground)
+    stimulus : callable (model, x_q (ne, nq, 3), t) -> eps field (ne, nq), or None
+    response_time : tau_r (s)
+    pushes : list of (start, duration, (3,) lab acceleration)
+    radius : rod radius R (m)
+    """
+
+    def __init__(self, mesh, mat: kn.Material, rho: float, gravity, radius: float, *,
+                 law: Optional[ContactLaw] = None, stimulus=None, response_time: float = 0.0,
+                 pushes=(), n_circ: int = 8):
+        self.mesh = mesh
+        self.mat = mat
+        self.rho = float(rho)
+        self.radius = float(radius)
+        self.gravity = np.asarray(gravity, dtype=float)
+        self.law = law
+        self.stimulus = stimulus
+        self.response_time = float(response_time)
+        self.pushes = list(pushes)
+        self.geometry_np = kn.element_geometry(mesh)
+        self.geometry = kn.ElementGeometry(*(jnp.asarray(x) for x in self.geometry_np))
+        edofs = kn.element_dofs(mesh)
+        self.edofs_np = edofs
+        self.ndof = 3 * mesh.nvertices
+        self.pattern = kn.sparse_pattern(edofs, self.ndof)
+        self.edofs = jnp.asarray(edofs)
+        self.scatter = jnp.asarray(self.pattern.scatter)
+        self.ne = mesh.nelements
+        self.nq = self.geometry_np.wdet.shape[1]
+        self.visc = mat.beta > 0
+        self._assemble = _assembler(self.visc)
+        # consistent mass on the same pattern
+        from skfem.quadrature import get_quadrature
+        from skfem.refdom import RefHex
+        Xq, _ = get_quadrature(RefHex, 2)
+        self.N, _ = kn._shape(Xq.T)  # (nq, 8)
+        Me = self.rho * np.einsum("eq,qa,qb->eab", self.geometry_np.wdet, self.N, self.N)
+        Me = np.einsum("eab,ij->eaibj", Me, np.eye(3)).reshape(self.ne, 24, 24)
+        self.M_data = np.bincount(self.pattern.scatter, weights=Me.ravel(),
+                                  minlength=self.pattern.nnz)
+        self.M = kn.to_csr(self.M_data, self.pattern)
+        self.mass = float(self.M_data.sum() / 3.0)
+        self.node_mass = np.asarray(self.M.sum(axis=1)).ravel()[0::3]
+        self.contact = ContactSurface(mesh, radius, self.pattern, n_circ) if law is not None else None
+        # Gauss stations along the axis (section centres for the Eulerian field)
+        xq = self.geometry_np.xq
+        self.xq = xq
+        xs = np.round(xq[..., 0] / (np.ptp(mesh.p[0]) * 1e-9)).astype(np.int64)
+        ux, self.station = np.unique(xs, return_inverse=True)
+        self.station = self.station.reshape(xq.shape[:2])
+        self.n_stations = ux.size
+        self.station_w = np.bincount(self.station.ravel(), weights=self.geometry_np.wdet.ravel(),
+                                     minlength=self.n_stations)
+        x0, x1 = mesh.p[0].min(), mesh.p[0].max()
+        self.s_frac = (xq[..., 0] - x0) / (x1 - x0)
+        # node layers (for the centreline output)
+        ns = int(np.sum(np.abs(mesh.p[0] - x0) < 1e-9 * (x1 - x0)))
+        self.n_section_nodes = ns
+        self.n_layers = mesh.nvertices // ns
+
+    # ----------------------------------------------------------- kinematics
+    def positions(self, u) -> np.ndarray:
+        """Current nodal positions (n_nodes, 3)."""
+        return self.mesh.p.T + u.reshape(-1, 3)
+
+    def quadrature_positions(self, u) -> np.ndarray:
+        """Current positions of the quadrature points (ne, nq, 3) (nodal interpolation)."""
+        Ue = u[self.edofs_np].reshape(self.ne, 8, 3)
+        return self.xq + np.einsum("qa,eai->eqi", self.N, Ue)
+
+    def sections(self, xq_cur):
+        """Section centres and unit axes (n_stations, 3) of the Gauss stations."""
+        w = self.geometry_np.wdet.ravel()
+        st = self.station.ravel()
+        c = np.stack([np.bincount(st, weights=w * xq_cur[..., i].ravel(),
+                                  minlength=self.n_stations) for i in range(3)], axis=1)
+        c /= self.station_w[:, None]
+        d = np.empty_like(c)
+        d[1:-1] = c[2:] - c[:-2]
+        d[0] = c[1] - c[0]
+        d[-1] = c[-1] - c[-2]
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        return c, d
+
+    def centreline(self, u) -> np.ndarray:
+        """Mass-weighted centres (n_layers, 3) of the node layers."""
+        x = self.positions(u).reshape(self.n_layers, self.n_section_nodes, 3)
+        m = self.node_mass.reshape(self.n_layers, self.n_section_nodes)
+        return np.einsum("ln,lni->li", m, x) / m.sum(axis=1)[:, None]
+
+    def spin(self, u, v) -> float:
+        """Mean angular velocity (rad/s) about the rod axis over the node layers."""
+        x = self.positions(u).reshape(self.n_layers, self.n_section_nodes, 3)
+        vv = v.reshape(self.n_layers, self.n_section_nodes, 3)
+        m = self.node_mass.reshape(self.n_layers, self.n_section_nodes)
+        c = self.centreline(u)
+        d = np.gradient(c, axis=0)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        vc = np.einsum("ln,lni->li", m, vv) / m.sum(axis=1)[:, None]
+        r = x - c[:, None]
+        r -= np.sum(r * d[:, None], axis=2, keepdims=True) * d[:, None]
+        L = np.einsum("ln,lni->li", m, np.cross(r, vv - vc[:, None]))
+        I = np.einsum("ln,ln->l", m, np.sum(r * r, axis=2))
+        return float(np.mean(np.sum(L * d, axis=1) / I))
+
+    def eigenstrain_field(self, u, t) -> np.ndarray:
+        if self.stimulus is None:
+            return np.zeros((self.ne, self.nq))
+        return self.stimulus(self, self.quadrature_positions(u), t)
+
+    # ----------------------------------------------------------- loads
+    def acceleration_field(self, t) -> np.ndarray:
+        a = self.gravity.copy()
+        for start, dur, acc in self.pushes:
+            if start <= t < start + dur:
+                a = a + np.asarray(acc)
+        return a
+
+    def external(self, t) -> np.ndarray:
+        return self.M @ np.tile(self.acceleration_field(t), self.ndof // 3)
+
+    def breakpoints(self):
+        return sorted({float(x) for s, d, _ in self.pushes for x in (s, s + d)})
+
+    # ----------------------------------------------------------- energies
+    def kinetic_energy(self, v) -> float:
+        return 0.5 * float(v @ (self.M @ v))
+
+    def elastic_energy(self, u, modes, eps) -> float:
+        return float(_energy(jnp.asarray(u), modes.alpha, self.geometry, self.edofs,
+                             jnp.asarray(eps), self.mat))
+
+    def potential_energy(self, u) -> float:
+        """-f_ext . x of the constant gravity field (J), relative to the reference."""
+        return -float(self.M @ np.tile(self.gravity, self.ndof // 3) @ u)
+
+    # ----------------------------------------------------------- assembly
+    def assemble(self, u, modes, eps, qn, w, c):
+        R, Kd, modes_new, _ = self._assemble(
+            jnp.asarray(u), modes, self.geometry, self.edofs, self.scatter,
+            (jnp.asarray(eps), jnp.asarray(qn), jnp.asarray(w)), (self.mat, c),
+            nnz=self.pattern.nnz)
+        return np.asarray(R), np.asarray(Kd), modes_new
+
+    def stress(self, state: DynState) -> np.ndarray:
+        """First Piola stress (ne, nq, 3, 3) (Pa) at the state (elastic part)."""
+        return np.asarray(kn.quadrature_stress(jnp.asarray(state.u), state.modes.alpha,
+                                               self.geometry, self.edofs,
+                                               jnp.asarray(state.eps), self.mat, True))
+
+    def von_mises(self, state: DynState) -> np.ndarray:
+        """Element-mean von Mises Cauchy stress (ne,) (Pa)."""
+        P = self.stress(state)
+        F, _ = kn.quadrature_deformation(jnp.asarray(state.u), state.modes.alpha,
+                                         self.geometry, self.edofs)
+        F = np.asarray(F)
+        J = np.linalg.det(F)
+        s = np.einsum("eqik,eqjk->eqij", P, F) / J[..., None, None]
+        dev = s - np.trace(s, axis1=-2, axis2=-1)[..., None, None] / 3 * np.eye(3)
+        vm = np.sqrt(1.5 * np.sum(dev * dev, axis=(-2, -1)))
+        return np.einsum("eq,eq->e", self.geometry_np.wdet, vm) / self.geometry_np.wdet.sum(axis=1)
+
+    def initial_state(self, t0: float = 0.0, u0=None, v0=None) -> DynState:
+        """State at rest (or with u0, v0) at t0, with the acceleration from
+        M a0 = -G0 (all forces at t0)."""
+        u = np.zeros(self.ndof) if u0 is None else np.asarray(u0, float)
+        v = np.zeros(self.ndof) if v0 is None else np.asarray(v0, float)
+        modes = kn.zero_state(self.ne, self.ndof)
+        field = self.eigenstrain_field(u, t0)
+        eps = field if self.response_time <= 0 else np.zeros_like(field)
+        qn = np.zeros((self.ne, kn.N_Q, 3))
+        wv = np.concatenate([v[self.edofs_np].reshape(self.ne, 8, 3),
+                             np.zeros((self.ne, 3, 3))], axis=1)
+        # mode rates are unknown at rest-like starts; solve modes at u with c = 0
+        for _ in range(2):
+            R, _, modes = self.assemble(u, modes, eps, qn, wv, 0.0)
+        contact = None
+        pressure = None
+        Rc = 0.0
+        if self.contact is not None:
+            contact = self.contact.zero_state()
+            x = self.positions(u)
+            Rc, _, tau, pressure, _ = self.contact.evaluate(x, x, contact, self.law)
+            contact = ContactState(tau)
+        G = R + Rc - self.external(t0)
+        a = -_solve_once(self.M, G)
+        z = np.zeros((self.ne, 3 * kn.N_MODES))
+        return DynState(t0, u, v, a, modes, z, z.copy(), eps, contact, G, pressure)
+
+
+def _solve_once(A, b):
+    f = Factorization()
+    f.factorize(sp.csr_matrix(A))
+    x = f.solve(b)
+    f.release()
+    return x
+
+
+@dataclass
+class StepControl:
+    """Time-step control (s, dimensionless counts)."""
+
+    dt: float
+    dt_min: float
+    dt_max: float
+    grow: float = 1.5
+    easy_iterations: int = 4
+    easy_steps: int = 3
+    max_iterations: int = 15
+    rtol: float = 1e-6           # residual tolerance relative to force_scale
+    force_scale: float = 1.0     # N
+    utol: float = 1e-9           # increment tolerance relative to length_scale
+    length_scale: float = 1.0    # m
+    max_line_search: int = 5
+    reuse_ratio: float = 0.3     # keep a factorization while ||r|| falls by this per iteration
+    max_travel: float = 0.05     # fraction of R a node may travel per step (accuracy cap)
+
+
+class Integrator:
+    """Generalized-alpha stepping of a :class:`DynamicModel`.
+
+    ``step(state, dt) -> (new_state, iterations)`` or raises _StepFailed;
+    ``advance(state, t_end) -> state`` steps adaptively to exactly t_end."""
+
+    def __init__(self, model: DynamicModel, control: StepControl,
+                 scheme: GeneralizedAlpha = GeneralizedAlpha()):
+        self.model = model
+        self.ctrl = control
+        self.scheme = scheme
+        self.stats = StepStats()
+        self.fact = Factorization()
+        self._fact_key = None
+        self._easy = 0
+        self.verbose = False
+
+    # ----------------------------------------------------------- one step
+    def _residual(self, state: DynState, u, dt, t1, modes_guess):
+        m, s = self.model, self.scheme
+        be, ga = s.beta, s.gamma
+        a1 = (u - state.u - dt * state.v) / (be * dt * dt) - (1 / (2 * be) - 1) * state.a
+        t0 = time.perf_counter()
+        field = m.eigenstrain_field(u, t1)
+        if m.response_time > 0:
+            eps = field + (state.eps - field) * math.exp(-dt / m.response_time)
+        else:
+            eps = field
+        self.stats.time_eps += time.perf_counter() - t0
+        c = ga / (be * dt)
+        wv = (1 - ga / be) * state.v + dt * (1 - ga / (2 * be)) * state.a
+        wm = (1 - ga / be) * state.mode_v + dt * (1 - ga / (2 * be)) * state.mode_a
+        ne = m.ne
+        qn = np.concatenate([state.u[m.edofs_np].reshape(ne, 8, 3),
+                             np.asarray(state.modes.alpha)], axis=1)
+        w = np.concatenate([wv[m.edofs_np].reshape(ne, 8, 3), wm.reshape(ne, 3, 3)], axis=1)
+        t0 = time.perf_counter()
+        R, Kd, modes = m.assemble(u, modes_guess, eps, qn, w, c)
+        self.stats.time_assembly += time.perf_counter() - t0
+        self.stats.assemblies += 1
+        tau = p = None
+        if m.contact is not None:
+            t0 = time.perf_counter()
+            Rc, Kc, tau, p, _ = m.contact.evaluate(m.positions(u), m.positions(state.u),
+                                                   state.contact, m.law)
+            R = R + Rc
+            Kd = Kd + Kc
+            self.stats.time_contact += time.perf_counter() - t0
+        G = R - m.external(t1)
+        af, am = s.alpha_f, s.alpha_m
+        r = m.M @ ((1 - am) * a1 + am * state.a) + (1 - af) * G + af * state.G
+        return r, Kd, dict(a=a1, eps=eps, modes=modes, tau=tau, p=p, G=G)
+
+    def _matrix(self, Kd, dt):
+        s = self.scheme
+        cm = (1 - s.alpha_m) / (s.beta * dt * dt)
+        return kn.to_csr(cm * self.model.M_data + (1 - s.alpha_f) * Kd, self.model.pattern)
+
+    def _refactor(self, Kd, dt):
+        t0 = time.perf_counter()
+        self.fact.factorize(self._matrix(Kd, dt))
+        self._fact_key = dt
+        self.stats.factorizations += 1
+        self.stats.time_factor += time.perf_counter() - t0
+
+    def step(self, state: DynState, dt: float):
+        m, s, ctrl = self.model, self.scheme, self.ctrl
+        t1 = state.t + dt
+        u = state.u + dt * state.v + 0.5 * dt * dt * state.a  # a_{n+1} = a_n predictor
+        modes_guess = state.modes
+        r, Kd, aux = self._residual(state, u, dt, t1, modes_guess)
+        rn = np.linalg.norm(r)
+        tol = ctrl.rtol * ctrl.force_scale
+        if self._fact_key != dt:
+            self._fact_key = None
+        it = 0
+        fresh = False
+        while True:
+            if not np.isfinite(rn):
+                raise _StepFailed(f"non-finite residual at t = {t1:.6g} s", rn)
+            if rn <= tol and it > 0:
+                break
+            if rn <= 0.01 * tol:
+                break
+            if it >= ctrl.max_iterations:
+                raise _StepFailed(f"{it} Newton iterations at t = {t1:.6g} s: ||r|| = {rn:.3e} "
+                                  f"> {tol:.3e} N", rn)
+            if self._fact_key is None:
+                self._refactor(Kd, dt)
+                fresh = True
+            t0 = time.perf_counter()
+            du = -self.fact.solve(r)
+            self.stats.time_solve += time.perf_counter() - t0
+            s_ls, accepted = 1.0, None
+            for trial in range(ctrl.max_line_search):
+                u1 = u + s_ls * du
+                r1, Kd1, aux1 = self._residual(state, u1, dt, t1, aux["modes"])
+                n1 = np.linalg.norm(r1)
+                if np.isfinite(n1) and (n1 < (1 - 1e-4 * s_ls) * rn or n1 <= tol):
+                    accepted = (u1, r1, Kd1, aux1, n1)
+                    break
+                if not fresh:  # stale factorization: refresh before shortening the step
+                    break
+                s_ls *= 0.5 if np.isfinite(n1) else 0.25
+            it += 1
+            self.stats.iterations += 1
+            if accepted is None:
+                if not fresh:
+                    self._fact_key = None
+                    continue
+                raise _StepFailed(f"line search failed at t = {t1:.6g} s: ||r|| = {rn:.3e}", rn)
+            u, r, Kd, aux, n1 = accepted
+            ratio = n1 / rn
+            rn = n1
+            if ratio > ctrl.reuse_ratio and rn > tol:
+                self._fact_key = None  # slow: refresh the tangent next iteration
+            fresh = False
+            if self.verbose:
+                print(f"  t={t1:.5g} it={it} |r|={rn:.3e} tol={tol:.2e} ratio={ratio:.2g}")
+        # converged: complete the state
+        be, ga = s.beta, s.gamma
+        a1 = aux["a"]
+        v1 = state.v + dt * ((1 - ga) * state.a + ga * a1)
+        modes = aux["modes"]
+        al0 = np.asarray(state.modes.alpha).reshape(m.ne, -1)
+        al1 = np.asarray(modes.alpha).reshape(m.ne, -1)
+        ma1 = (al1 - al0 - dt * state.mode_v) / (be * dt * dt) - (1 / (2 * be) - 1) * state.mode_a
+        mv1 = state.mode_v + dt * ((1 - ga) * state.mode_a + ga * ma1)
+        contact = ContactState(aux["tau"]) if aux["tau"] is not None else None
+        new = DynState(t1, u, v1, a1, modes, mv1, ma1, aux["eps"], contact, aux["G"], aux["p"])
+        self.stats.steps += 1
+        return new, it
+
+    # ----------------------------------------------------------- adaptive
+    def advance(self, state: DynState, t_end: float, stops=()) -> DynState:
+        """Step from state.t to exactly t_end, hitting the times in ``stops``."""
+        ctrl = self.ctrl
+        eps_t = 1e-12 * max(1.0, abs(t_end))
+        while state.t < t_end - eps_t:
+            dt = ctrl.dt
+            vmax = float(np.max(np.abs(state.v))) if state.v.size else 0.0
+            if vmax > 0:
+                dt = min(dt, ctrl.max_travel * self.model.radius / vmax)
+            dt = max(dt, ctrl.dt_min)
+            target = t_end
+            for s_ in stops:
+                if state.t + eps_t < s_ < target:
+                    target = s_
+            short = False
+            if state.t + dt >= target - 1e-9 * dt:
+                dt, short = target - state.t, True
+            elif state.t + 2 * dt > target:  # avoid a sliver: split what is left in two
+                dt = 0.5 * (target - state.t)
+            try:
+                state_new, its = self.step(state, dt)
+            except _StepFailed as err:
+                self.stats.rejected += 1
+                self._fact_key = None
+                self._easy = 0
+                ctrl.dt = 0.5 * dt
+                if ctrl.dt < ctrl.dt_min:
+                    raise ConvergenceError(
+                        f"time step fell below {ctrl.dt_min:.3g} s at t = {state.t:.6g} s: "
+                        f"{err}", state.t, dt, err.residual) from None
+                continue
+            if t_end - state_new.t < eps_t:
+                state_new.t = t_end
+            state = state_new
+            if its <= ctrl.easy_iterations:
+                self._easy += 1
+                if self._easy >= ctrl.easy_steps and not short:
+                    ctrl.dt = min(ctrl.dt_max, ctrl.grow * ctrl.dt)
+                    self._easy = 0
+            else:
+                self._easy = 0
+        return state
+
+
+class _StepFailed(RuntimeError):
+    def __init__(self, msg, residual):
+        super().__init__(msg)
+        self.residual = residual

@@ -1,0 +1,361 @@
+"""Run a scene with the 3D model: ``simulate(scene) -> Fem3dResult``.
+
+The rod (an O-grid hex mesh, :mod:`fem3d.mesh`) starts straight and at rest,
+lying on the ground plane (its axis at height R along the normal; the section
+is turned with the incline so that a polygon vertex touches), and is stepped by
+:class:`fem3d.dynamics.Integrator` through the scene's stimulus schedule and
+pushes.  States are recorded every ``scene.run.output_interval``; the summary
+figures come from :func:`rodmodel.measures.rolling_measures` on the centreline
+of node-layer centres, exactly as for the rod model.
+
+Run directory (``out``): ``summary.json``, ``scene.toml``, ``trajectory.npz``
+(t, centreline x (n, M, 3), spin, energies), ``cm_path.png``,
+``snapshots.png`` (the rod model's plots), ``fields/step_NNNNN.vtu`` and
+``fields.pvd`` (ParaView: displacement, velocity, contact pressure on the nodes;
+eigenstrain and von Mises stress per element), and ``checkpoint.npz`` (the
+complete time-step state every ``checkpoint_every`` outputs; ``resume=True``
+continues from it).  A run that fails (Newton below the step floor, non-finite
+state, runaway energy) raises :class:`Fem3dError` whose ``.result`` holds every
+state recorded before the failure; the run directory is written first.
+
+Numerical settings not (yet) in ``scene.fem3d`` are read with defaults:
+``rho_inf`` (0.8), ``rtol`` (1e-6), ``contact_penetration`` (2e-3),
+``stick_ratio`` (1.0), ``contact_points`` (8 around per facet),
+``max_time_step`` (output interval), ``max_travel`` (0.05 R per step),
+``checkpoint_every`` (10 outputs), ``write_fields`` (True), ``field_every`` (1).
+"""
+from __future__ import annotations
+
+import json
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from rodmodel.measures import energy_scale
+from rodmodel.scene import Scene, SceneError, ground_frame
+
+__all__ = ["Fem3dResult", "Fem3dError", "build_model", "simulate", "check_supported",
+           "settings", "write_run"]
+
+def settings(scene: Scene) -> dict:
+    """Numerical settings (scene.fem3d) as a dict."""
+    return dataclasses.asdict(scene.fem3d)
+
+
+class Fem3dError(RuntimeError):
+    """A run that could not continue; ``.result`` holds the part that ran."""
+
+    def __init__(self, message: str, result: "Fem3dResult"):
+        super().__init__(message)
+        self.result = result
+
+
+@dataclass
+class Fem3dResult:
+    scene: Scene
+    t: np.ndarray                # (n,) s
+    x: np.ndarray                # (n, M, 3) centreline (node-layer centres), m
+    spin_rate: np.ndarray        # (n,) rad/s about the rod axis
+    kinetic: np.ndarray          # (n,) J
+    mesh_info: dict = field(default_factory=dict)
+    status: str = "completed"    # completed | steady | failed
+    message: str = ""
+    compile_time: float = 0.0
+    run_time: float = 0.0
+    steps: int = 0
+    rejected_steps: int = 0
+    stats: dict = field(default_factory=dict)
+    measures: dict = field(default_factory=dict)
+
+    @property
+    def spin(self):
+        return self.spin_rate
+
+    def summary(self) -> dict:
+        try:
+            from rodmodel import __version__
+        except Exception:  # noqa: BLE001
+            __version__ = "?"
+        return {
+            "model": "fem3d", "version": __version__, "scene": self.scene.name,
+            "status": self.status, "message": self.message,
+            "simulated_time": float(self.t[-1] - self.t[0]) if len(self.t) else 0.0,
+            "compile_time_s": self.compile_time, "run_time_s": self.run_time,
+            "steps": self.steps, "rejected_steps": self.rejected_steps,
+            **self.mesh_info, "solver": self.stats, **self.measures,
+        }
+
+
+def check_supported(scene: Scene) -> None:
+    """Raise SceneError naming the field of a scene the 3D model cannot run."""
+    for src in scene.stimulus:
+        if src.kind not in ("light", "heat"):
+            raise SceneError(f"stimulus.kind: the 3D model supports light and heat, got {src.kind!r}")
+    lo = sum(min(s.amplitude, 0.0) for s in scene.stimulus)
+    hi = sum(max(s.amplitude, 0.0) for s in scene.stimulus)
+    nu_s = scene.rod.stimulus_poisson_ratio
+    fmax = max([abs(f) for s in scene.stimulus for _, f in s.schedule], default=1.0)
+    if 1 + fmax * lo <= 0.05 or 1 - nu_s * fmax * lo <= 0.05 or 1 - nu_s * fmax * hi <= 0.05:
+        raise SceneError("stimulus.amplitude: the summed eigenstrain of the sources would "
+                         "collapse the material stretch (1 + eps or 1 - nu_s eps <= 0.05) "
+                         "in the 3D model")
+    from .mesh import resolve_mesh
+    try:
+        res = resolve_mesh(scene.fem3d.mesh, scene.rod.length, scene.rod.radius)
+    except ValueError as exc:
+        raise SceneError(f"fem3d.mesh: {exc}") from None
+    if res.n_elements > 60000:
+        raise SceneError(f"fem3d.mesh: {scene.fem3d.mesh!r} gives {res.n_elements} elements "
+                         "for this rod; the 3D model is limited to 60,000 here")
+
+
+def _rotation_x(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def build_model(scene: Scene, mesh=None):
+    """The :class:`fem3d.dynamics.DynamicModel` of a scene (mesh = preset name,
+    MeshResolution, or None for ``scene.fem3d.mesh``) and its settings."""
+    import skfem
+
+    from rodmodel.stimulus import point_eigenstrain, source_arrays
+
+    from . import kernels as kn
+    from .contact import contact_law
+    from .dynamics import DynamicModel
+    from .mesh import cylinder_mesh
+
+    check_supported(scene)
+    st = settings(scene)
+    rod, gr = scene.rod, scene.ground
+    R = rod.radius
+    ref = cylinder_mesh(rod.length, R, st["mesh"] if mesh is None else mesh)
+    ex, ey, n = (np.array(v) for v in ground_frame(gr))
+    p = _rotation_x(gr.incline) @ ref.p + R * n[:, None]
+    lab = skfem.MeshHex(p, ref.t, sort_t=False)
+    mat = kn.material(rod.youngs_modulus, rod.poisson_ratio, rod.stimulus_poisson_ratio,
+                      scene.damping.time)
+    gravity = np.array([0.0, 0.0, -gr.gravity])
+    law = (contact_law(rod, gr, penetration=st["contact_penetration"],
+                       stick_ratio=st["stick_ratio"]) if gr.enabled else None)
+    pushes = [(pu.start, pu.duration,
+               (pu.delta_v[0] * ex + pu.delta_v[1] * ey + pu.delta_v[2] * n) / pu.duration)
+              for pu in scene.push]
+    stim = None
+    if scene.stimulus:
+        src = source_arrays(scene)
+
+        def stim(model, xq, t):
+            c, d = model.sections(xq)
+            s = model.station.ravel()
+            e = point_eigenstrain(xq.reshape(-1, 3), c[s], d[s], model.s_frac.ravel(), t, src,
+                                  R, np)
+            return e.reshape(xq.shape[:2])
+
+    model = DynamicModel(lab, mat, rod.density, gravity, R, law=law, stimulus=stim,
+                         response_time=rod.response_time, pushes=pushes,
+                         n_circ=int(st["contact_points"]))
+    model.reference_mesh = ref
+    return model, st
+
+
+def _control(scene: Scene, model, st):
+    from .dynamics import StepControl
+
+    rod = scene.rod
+    dt_out = scene.run.output_interval
+    dt0 = st["time_step"] if st["time_step"] > 0 else 0.25 * dt_out
+    dt_max = st["max_time_step"] if st["max_time_step"] > 0 else dt_out
+    amp = max([abs(s.amplitude) for s in scene.stimulus], default=0.0)
+    weight = model.mass * scene.ground.gravity
+    bend = rod.youngs_modulus * rod.second_moment * amp / (rod.radius * rod.length)
+    push = max([model.mass * float(np.linalg.norm(pu.delta_v)) / pu.duration
+                for pu in scene.push], default=0.0)
+    F = max(weight, bend, push, 1e-9 * rod.youngs_modulus * rod.radius**2)
+    return StepControl(dt=min(dt0, dt_max), dt_min=1e-4 * min(dt0, dt_max), dt_max=dt_max,
+                       rtol=st["rtol"], force_scale=F, length_scale=rod.radius,
+                       max_travel=st["max_travel"])
+
+
+def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
+             resume: bool = False) -> Fem3dResult:
+    """Run ``scene`` with the 3D model (see the module doc).  ``out``: run
+    directory for fields and checkpoints (and, at the end, summary and plots);
+    ``resume``: continue from ``out/checkpoint.npz`` when it exists."""
+    from rodmodel.measures import rolling_measures, steady_change
+
+    from .dynamics import ConvergenceError, DynState, GeneralizedAlpha, Integrator
+
+    t_wall0 = time.perf_counter()
+    model, st = build_model(scene, mesh)
+    ctrl = _control(scene, model, st)
+    integ = Integrator(model, ctrl, GeneralizedAlpha(st["rho_inf"]))
+    run = scene.run
+    dt_out = run.output_interval
+    n_out = int(math.ceil(run.duration / dt_out - 1e-9))
+    stops = set(model.breakpoints())
+    for s in scene.stimulus:
+        stops |= {float(t) for t, _ in s.schedule}
+    stops = sorted(stops)
+    out = Path(out) if out is not None else None
+    writer = _FieldWriter(model, out / "fields", out / "fields.pvd") if (
+        out is not None and st["write_fields"]) else None
+    ck = out / "checkpoint.npz" if out is not None else None
+
+    rec_t, rec_x, rec_spin, rec_ke = [], [], [], []
+    k0 = 0
+    if resume and ck is not None and ck.exists():
+        d = dict(np.load(ck, allow_pickle=False))
+        state = DynState.from_arrays(d, model.ne)
+        k0 = int(d["k"])
+        ctrl.dt = float(d["dt"])
+        rec_t, rec_x = list(d["rec_t"]), list(d["rec_x"])
+        rec_spin, rec_ke = list(d["rec_spin"]), list(d["rec_ke"])
+        if writer is not None:
+            writer.entries = [tuple(e) for e in json.loads(str(d["pvd"]))]
+    else:
+        state = model.initial_state(0.0)
+    e_ref = energy_scale(scene, model.mass)
+    compile_time = time.perf_counter() - t_wall0
+
+    def record(s):
+        rec_t.append(s.t)
+        rec_x.append(model.centreline(s.u))
+        rec_spin.append(model.spin(s.u, s.v))
+        rec_ke.append(model.kinetic_energy(s.v))
+
+    if not rec_t:
+        record(state)
+        if writer is not None:
+            writer.write(state, 0)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=run.duration, unit="sim s", initial=state.t,
+                   bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} sim s [{elapsed}<{remaining}]")
+    status, message = "completed", ""
+    for k in range(k0, n_out):
+        t_target = min(run.duration, (k + 1) * dt_out)
+        try:
+            state = integ.advance(state, t_target, stops)
+            if not (np.all(np.isfinite(state.u)) and np.all(np.isfinite(state.v))):
+                raise ConvergenceError(f"non-finite state at t = {state.t:.6g} s", state.t,
+                                       ctrl.dt, math.inf)
+            ke = model.kinetic_energy(state.v)
+            if ke > 100 * e_ref:
+                raise ConvergenceError(
+                    f"the kinetic energy ran away at t = {state.t:.6g} s ({ke:.3g} J, more "
+                    f"than 100x the scene's energy scale {e_ref:.3g} J)", state.t, ctrl.dt,
+                    math.inf)
+        except ConvergenceError as err:
+            status, message = "failed", f"stopped at t = {rec_t[-1]:.4g} s: {err}"
+            break
+        record(state)
+        if writer is not None and (k + 1) % int(st["field_every"]) == 0:
+            writer.write(state, k + 1)
+        if bar is not None:
+            bar.update(state.t - bar.n)
+        if ck is not None and ((k + 1) % int(st["checkpoint_every"]) == 0):
+            _checkpoint(ck, state, k + 1, ctrl.dt, rec_t, rec_x, rec_spin, rec_ke, writer)
+        if run.stop_when_steady and len(rec_t) > 3:
+            if steady_change(np.array(rec_t), np.array(rec_x), scene) < run.steady_tolerance:
+                status, message = "steady", f"velocity steady at t = {state.t:.4g} s"
+                break
+    if bar is not None:
+        bar.close()
+    if ck is not None and status != "failed":
+        _checkpoint(ck, state, len(rec_t) - 1, ctrl.dt, rec_t, rec_x, rec_spin, rec_ke, writer)
+    integ.fact.release()
+    stats = integ.stats
+    res = Fem3dResult(
+        scene=scene, t=np.array(rec_t), x=np.array(rec_x), spin_rate=np.array(rec_spin),
+        kinetic=np.array(rec_ke),
+        mesh_info=dict(n_elements=int(model.ne), n_nodes=int(model.ndof // 3), n_dofs=int(model.ndof),
+                       mesh=str(st["mesh"] if mesh is None else mesh)),
+        status=status, message=message, compile_time=compile_time,
+        run_time=time.perf_counter() - t_wall0 - compile_time, steps=stats.steps,
+        rejected_steps=stats.rejected,
+        stats=dict(newton_iterations=stats.iterations, factorizations=stats.factorizations,
+                   assemblies=stats.assemblies, time_assembly_s=stats.time_assembly,
+                   time_contact_s=stats.time_contact, time_factor_s=stats.time_factor,
+                   time_solve_s=stats.time_solve, time_eigenstrain_s=stats.time_eps,
+                   final_time_step_s=ctrl.dt))
+    if len(res.t) >= 2:
+        res.measures = rolling_measures(res.t, res.x, scene, spin=res.spin_rate)
+    res.final_state = state
+    res.model = model
+    if out is not None:
+        write_run(res, out)
+    if status == "failed":
+        raise Fem3dError(f"{scene.name}: {message}", res)
+    return res
+
+
+def _checkpoint(path, state, k, dt, rec_t, rec_x, rec_spin, rec_ke, writer):
+    tmp = path.with_suffix(".tmp.npz")
+    pvd = json.dumps(writer.entries if writer is not None else [])
+    np.savez(tmp, **state.arrays(), k=np.int64(k), dt=np.float64(dt), rec_t=np.array(rec_t),
+             rec_x=np.array(rec_x), rec_spin=np.array(rec_spin), rec_ke=np.array(rec_ke),
+             pvd=np.array(pvd))
+    tmp.replace(path)
+
+
+def write_run(result: Fem3dResult, out) -> Path:
+    """summary.json, scene.toml, trajectory.npz and the rod model's plots."""
+    from rodmodel.output import _jsonable, plot_run
+    from rodmodel.scene import scene_to_dict, scene_to_toml
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = result.summary()
+    summary["scene_definition"] = scene_to_dict(result.scene)
+    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
+    (out / "scene.toml").write_text(scene_to_toml(result.scene))
+    np.savez_compressed(out / "trajectory.npz", t=result.t, x=result.x, spin=result.spin_rate,
+                        kinetic=result.kinetic)
+    if len(result.t) >= 2:
+        plot_run(result, out)
+    return out
+
+
+class _FieldWriter:
+    """VTU per output plus a .pvd collection (ParaView), via meshio."""
+
+    def __init__(self, model, folder: Path, pvd: Path):
+        import skfem.io.meshio as skm
+
+        self.model = model
+        self.folder = Path(folder)
+        self.pvd = Path(pvd)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.base = skm.to_meshio(model.mesh)
+        self.entries = []
+
+    def write(self, state, k: int):
+        import meshio
+
+        m = self.model
+        pd = {"displacement": state.u.reshape(-1, 3), "velocity": state.v.reshape(-1, 3)}
+        if m.contact is not None and state.pressure is not None:
+            pd["contact_pressure"] = m.contact.nodal_pressure(state.pressure)
+        w = m.geometry_np.wdet
+        cd = {"eigenstrain": [np.einsum("eq,eq->e", w, state.eps) / w.sum(axis=1)],
+              "von_mises": [m.von_mises(state)]}
+        mesh = meshio.Mesh(self.base.points, self.base.cells, point_data=pd, cell_data=cd)
+        name = f"step_{k:05d}.vtu"
+        meshio.write(self.folder / name, mesh)
+        self.entries = [e for e in self.entries if e[1] != f"{self.folder.name}/{name}"]
+        self.entries.append((float(state.t), f"{self.folder.name}/{name}"))
+        lines = ['<?xml version="1.0"?>',
+                 '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+                 "  <Collection>"]
+        lines += [f'    <DataSet timestep="{t:.9g}" group="" part="0" file="{f}"/>'
+                  for t, f in sorted(self.entries)]
+        lines += ["  </Collection>", "</VTKFile>"]
+        self.pvd.write_text("\n".join(lines) + "\n")

@@ -1,0 +1,113 @@
+"""Generalized-alpha dynamics: energy of a free tumbling, vibrating rod; the
+scheme's parameters; the step floor; a free rod bent by the Eulerian field."""
+import math
+
+import numpy as np
+import pytest
+
+from fem3d import kernels as kn
+from fem3d.dynamics import (ConvergenceError, DynamicModel, GeneralizedAlpha, Integrator,
+                            StepControl)
+from fem3d.mesh import MeshResolution, cylinder_mesh
+
+L, R, E, RHO = 4e-3, 0.5e-3, 1e6, 1000.0
+
+
+def test_chung_hulbert_parameters():
+    s = GeneralizedAlpha(1.0)
+    assert (s.alpha_m, s.alpha_f, s.gamma, s.beta) == pytest.approx((0.5, 0.5, 0.5, 0.25))
+    s = GeneralizedAlpha(0.0)
+    assert (s.alpha_m, s.alpha_f, s.gamma, s.beta) == pytest.approx((-1.0, 0.0, 1.5, 1.0))
+    with pytest.raises(ValueError, match="rho_inf"):
+        GeneralizedAlpha(1.2)
+
+
+def _free_model(beta=0.0):
+    mesh = cylinder_mesh(L, R, MeshResolution(8, 1, 4))
+    return DynamicModel(mesh, kn.material(E, 0.3, beta=beta), RHO, np.zeros(3), R)
+
+
+def _tumbling_velocity(model):
+    """Rigid spin about a transverse axis + about the rod axis, plus a bending
+    velocity field: a free body that tumbles and vibrates."""
+    X = model.mesh.p.T
+    w = np.array([30.0, 0.0, 80.0])  # rad/s
+    v = np.cross(w, X)
+    v[:, 1] += 0.05 * math.sqrt(E / RHO) * 1e-2 * np.cos(math.pi * X[:, 0] / L)
+    return v.ravel()
+
+
+def _energy(model, s):
+    return model.kinetic_energy(s.v) + model.elastic_energy(s.u, s.modes, s.eps)
+
+
+@pytest.fixture(scope="module")
+def free():
+    return _free_model()
+
+
+def test_energy_stays_bounded_without_damping(free):
+    model = free
+    v0 = _tumbling_velocity(model)
+    T1 = 2 * math.pi * L**2 / (4.73**2 * math.sqrt(E * R**2 / 4 / RHO))  # 1st free bending period
+    for rho_inf, band in ((1.0, 0.02), (0.8, None)):
+        ctrl = StepControl(dt=T1 / 20, dt_min=T1 / 2000, dt_max=T1 / 20, force_scale=1e-6,
+                           rtol=1e-8, max_travel=1.0)
+        integ = Integrator(model, ctrl, GeneralizedAlpha(rho_inf))
+        s = model.initial_state(0.0, v0=v0)
+        e0 = _energy(model, s)
+        energies = []
+        for k in range(12):
+            s = integ.advance(s, (k + 1) * T1 / 4)
+            energies.append(_energy(model, s))
+        energies = np.array(energies) / e0
+        assert np.all(np.isfinite(energies))
+        assert energies.max() < 1.0 + 1e-3 if band is None else abs(energies - 1).max() < band
+        assert energies.min() > 0.9
+        # a free symmetric top keeps its spin about the symmetry (rod) axis: 30 rad/s
+        assert model.spin(s.u, s.v) == pytest.approx(30.0, rel=0.02)
+
+
+def test_step_floor_raises_convergence_error(free):
+    model = free
+    ctrl = StepControl(dt=1e-3, dt_min=0.9e-3, dt_max=1e-3, max_iterations=1, rtol=1e-14,
+                       force_scale=1.0)
+    integ = Integrator(model, ctrl)
+    s = model.initial_state(0.0, v0=_tumbling_velocity(model))
+    with pytest.raises(ConvergenceError, match="time step fell below"):
+        integ.advance(s, 0.01)
+
+
+def test_free_rod_takes_the_section_integral_curvature():
+    """Light from above (d = R), small amplitude, no ground and no gravity: the
+    rod bends to kappa = c(z) |amp| / R, z = d / R = 1, measured on the middle
+    half of its centreline, concave toward the light."""
+    from rodmodel.scene import Scene, with_updates
+    from rodmodel.stimulus import section_factors
+    from fem3d.simulate import simulate
+
+    amp = -0.01
+    scene = with_updates(Scene(), {
+        "rod.length": "6 mm", "rod.diameter": "1 mm", "rod.density": 1000.0,
+        "rod.youngs_modulus": "1 MPa", "rod.poisson_ratio": 0.3, "damping.time": 2e-3,
+        "ground.enabled": False, "ground.gravity": 0.0, "run.duration": 0.03,
+        "run.output_interval": 0.01, "run.stop_when_steady": False})
+    d = {"name": "free", "stimulus": [{"kind": "light", "amplitude": amp, "elevation": math.pi / 2,
+                                       "schedule": [[0.0, 0.0], [0.005, 1.0]]}]}
+    from rodmodel.scene import scene_from_dict, scene_to_dict
+    sd = scene_to_dict(scene, units=False)
+    sd.update(d)
+    scene = scene_from_dict(sd)
+    res = simulate(scene, mesh=MeshResolution(16, 2, 12))
+    c = res.x[-1]
+    m = c.shape[0]
+    mid = c[m // 4: m - m // 4]
+    # circle through the middle part, in the x-z plane
+    x, z = mid[:, 0], mid[:, 2]
+    A = np.stack([x, z, np.ones_like(x)], axis=1)
+    sol, *_ = np.linalg.lstsq(A, x**2 + z**2, rcond=None)
+    xc, zc = sol[0] / 2, sol[1] / 2
+    rho = math.sqrt(sol[2] + xc**2 + zc**2)
+    kappa_rod = section_factors(1.0)[1][0] * abs(amp) / (0.5e-3)
+    assert 1 / rho == pytest.approx(kappa_rod, rel=0.03)
+    assert zc > mid[:, 2].mean()  # centre of curvature above: concave toward the light

@@ -1,0 +1,74 @@
+"""fem3d runs: run directory, ParaView fields, checkpoints and resume, the CLI."""
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from rodmodel.scene import Scene, SceneError, with_updates
+
+SETS = {"rod.length": "4 mm", "rod.diameter": "2 mm", "rod.density": 1000.0,
+        "rod.youngs_modulus": "10 MPa", "rod.poisson_ratio": 0.3, "damping.time": 1e-3,
+        "ground.incline": 0.3, "ground.friction": 0.5, "run.output_interval": 0.001,
+        "run.stop_when_steady": False, "fem3d.mesh": "coarse"}
+
+
+def _scene(duration):
+    return with_updates(Scene(name="incline"), {**SETS, "run.duration": duration})
+
+
+def test_run_directory_fields_and_resume(tmp_path):
+    import meshio
+
+    from fem3d.simulate import simulate
+
+    full = simulate(_scene(0.004), out=tmp_path / "full")
+    assert full.status == "completed" and len(full.t) == 5
+    for f in ("summary.json", "scene.toml", "trajectory.npz", "cm_path.png", "snapshots.png",
+              "fields.pvd", "checkpoint.npz"):
+        assert (tmp_path / "full" / f).stat().st_size > 0
+    summary = json.loads((tmp_path / "full" / "summary.json").read_text())
+    assert summary["model"] == "fem3d"
+    for key in ("mean_velocity", "steady_velocity", "heading_change", "spin_rate",
+                "radius_of_curvature", "n_elements"):
+        assert key in summary
+    vtu = meshio.read(tmp_path / "full" / "fields" / "step_00004.vtu")
+    assert {"displacement", "contact_pressure"} <= set(vtu.point_data)
+    assert {"eigenstrain", "von_mises"} <= set(vtu.cell_data)
+    assert vtu.point_data["contact_pressure"].max() > 0
+    # half a run, then resume to the full duration: the same trajectory
+    simulate(_scene(0.002), out=tmp_path / "part")
+    res = simulate(_scene(0.004), out=tmp_path / "part", resume=True)
+    assert len(res.t) == 5
+    assert np.allclose(res.x, full.x, rtol=0, atol=1e-9 * 1e-3)
+    pvd = (tmp_path / "part" / "fields.pvd").read_text()
+    assert pvd.count("<DataSet") == 5
+
+
+def test_cli_refuses_with_the_field_name(capsys, tmp_path):
+    from fem3d.cli import run
+
+    args = SimpleNamespace(scene="light-angle", set=None, out=str(tmp_path / "x"), quiet=True,
+                           mesh="huge", resume=False)
+    assert run(args) == 2
+    assert "fem3d.mesh" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+    from fem3d.simulate import check_supported
+    with pytest.raises(SceneError, match="stimulus.amplitude"):
+        sc = with_updates(Scene(), {})
+        from rodmodel.scene import scene_from_dict, scene_to_dict
+        d = scene_to_dict(sc, units=False)
+        d["stimulus"] = [{"kind": "light", "amplitude": -0.6}, {"kind": "heat", "amplitude": -0.6}]
+        check_supported(scene_from_dict(d))
+
+
+def test_cli_runs_a_short_scene(capsys, tmp_path):
+    from fem3d.cli import run
+
+    sets = [f"{k}={json.dumps(v) if not isinstance(v, str) else repr(v)}" for k, v in SETS.items()]
+    args = SimpleNamespace(scene="light-angle", set=sets + ["run.duration=0.002"],
+                           out=str(tmp_path / "r"), quiet=True, mesh=None, resume=False)
+    assert run(args) == 0
+    out = capsys.readouterr().out
+    assert "mean velocity" in out and "3D mesh" in out
+    assert json.loads((tmp_path / "r" / "summary.json").read_text())["status"] == "completed"
