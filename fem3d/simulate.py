@@ -308,14 +308,14 @@ def _checkpoint(path, state, k, dt, rec_t, rec_x, rec_spin, rec_ke, writer):
 
 def write_run(result: Fem3dResult, out) -> Path:
     """summary.json, scene.toml, trajectory.npz and the rod model's plots."""
-    from rodmodel.output import _jsonable, plot_run
+    from rodmodel.output import jsonable, plot_run
     from rodmodel.scene import scene_to_dict, scene_to_toml
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary = result.summary()
     summary["scene_definition"] = scene_to_dict(result.scene)
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
     (out / "scene.toml").write_text(scene_to_toml(result.scene))
     np.savez_compressed(out / "trajectory.npz", t=result.t, x=result.x, spin=result.spin_rate,
                         kinetic=result.kinetic)

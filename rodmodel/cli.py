@@ -6,6 +6,7 @@
     stimroll map NAME|FILE --vary KEY=START:STOP:COUNT [--vary ...]
     stimroll figures [fig11 ...] [--quick]  regenerate the paper's figures
     stimroll fem NAME|FILE ...           the 3D reference (fem3d)
+    stimroll compare NAME|FILE ...       both models on the same scene
 """
 
 from __future__ import annotations
@@ -107,6 +108,21 @@ def cmd_figures(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    _enable_compilation_cache()
+    from validation.compare import compare, print_table
+
+    scene = _scene(args)
+    from fem3d.simulate import check_supported
+
+    check_supported(scene)  # before any compute
+    out = Path(args.out or Path("runs") / f"{scene.name}-compare")
+    table = compare(scene, mesh=args.mesh, progress=not args.quiet, out=out)
+    print_table(table)
+    print(f"written {out}/compare.json, compare.png, fem3d/")
+    return 0
+
+
 def cmd_fem(args) -> int:
     try:
         from fem3d.cli import run as fem_run
@@ -141,7 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name, fn, hlp in [("show", cmd_show, "print a scene as TOML"),
                           ("run", cmd_run, "run a scene with the rod model"),
                           ("map", cmd_map, "parameter map with the rod model (batched)"),
-                          ("fem", cmd_fem, "run a scene with the 3D FE reference")]:
+                          ("fem", cmd_fem, "run a scene with the 3D FE reference"),
+                          ("compare", cmd_compare, "run a scene in both models, side by side")]:
         p = sub.add_parser(name, help=hlp)
         p.add_argument("scene", help="built-in scene name or a .toml scene file")
         p.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -154,8 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--vary", action="append", metavar="KEY=START:STOP:COUNT",
                            help="a field to vary, e.g. light.angle=30:90:7 (display units: "
                                 "deg, mm, MPa, s) or rod.diameter=0.58,0.76,1.32")
-        if name == "fem":
+        if name in ("fem", "compare"):
             p.add_argument("--mesh", help="mesh preset: coarse, medium, fine")
+        if name == "fem":
             p.add_argument("--resume", action="store_true", help="continue from checkpoints")
         p.set_defaults(fn=fn)
     return ap

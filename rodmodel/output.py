@@ -12,13 +12,14 @@ from .measures import ground_coordinates
 from .scene import scene_to_dict, scene_to_toml
 
 
-def _jsonable(v):
+def jsonable(v):
+    """v with non-finite floats as strings (valid JSON)."""
     if isinstance(v, float) and not math.isfinite(v):
         return str(v)
     if isinstance(v, dict):
-        return {k: _jsonable(x) for k, x in v.items()}
+        return {k: jsonable(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
+        return [jsonable(x) for x in v]
     return v
 
 
@@ -28,7 +29,7 @@ def write_run(result, out: Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     summary = result.summary()
     summary["scene_definition"] = scene_to_dict(result.scene)
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
     (out / "scene.toml").write_text(scene_to_toml(result.scene))
     np.savez_compressed(out / "trajectory.npz", t=result.t, x=result.x, v=result.v, q=result.q,
                         omega=result.omega)

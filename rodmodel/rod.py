@@ -100,11 +100,12 @@ class RodParams(eqx.Module):
 
 def reference_time(scene: Scene) -> float:
     """Time scale of the scene: the fall time sqrt(R/g) over one radius if there is
-    gravity, else the fundamental bending period of the free rod."""
+    gravity (rolling speeds scale as sqrt(g R)), else the bending time of the free rod.
+    It scales the state and the friction regularisation speed."""
     r = scene.rod
     t_bend = r.length**2 * math.sqrt(r.density * r.area / (r.youngs_modulus * r.second_moment))
     if scene.ground.gravity > 0:
-        return min(math.sqrt(r.radius / scene.ground.gravity), t_bend)
+        return math.sqrt(r.radius / scene.ground.gravity)
     return t_bend
 
 
@@ -120,8 +121,8 @@ def make_params(scene: Scene) -> RodParams:
     ex, ey, n = (np.array(v) for v in ground_frame(scene.ground))
     g_vec = np.array([0.0, 0.0, -scene.ground.gravity])
     # contact penalty from the rod's own weight per element: it sinks by
-    # contact_penetration * R under its weight (gravity or, without it, a bending scale)
-    g_eff = max(scene.ground.gravity, E * I / (r.density * A * r.length**3))
+    # contact_penetration * R under its weight (without gravity, a bending force scale)
+    g_eff = scene.ground.gravity or E * I / (r.density * A * r.length**3)
     w_e = r.density * A * l0 * g_eff
     delta = m.contact_penetration * r.radius
     k_c = w_e / delta
@@ -169,7 +170,9 @@ def initial_state(scene: Scene, p: RodParams) -> jax.Array:
     N = p.n
     ex, ey, n = (np.array(v) for v in ground_frame(scene.ground))
     s = np.linspace(-0.5, 0.5, N + 1) * scene.rod.length
-    lift = scene.rod.radius * n if scene.ground.enabled else 0.0
+    # start resting at the static penetration under the rod's own weight (no drop)
+    sink = scene.rod_model.contact_penetration * scene.rod.radius if scene.ground.gravity else 0.0
+    lift = (scene.rod.radius - sink) * n if scene.ground.enabled else 0.0
     x = s[:, None] * ex[None, :] + lift
     frame = np.stack([ey, n, ex], axis=1)  # columns d1 (across), d2 (normal), d3 (axis)
     q = rot.from_matrix(frame)

@@ -1,0 +1,37 @@
+"""Cross-model consistency, and `stimroll compare` as a user runs it."""
+
+import json
+import math
+
+from rodmodel.cli import main
+
+# a short stiff unlit cylinder rolling down a 0.3 rad incline: both models must give the
+# rigid-body rolling acceleration (2/3) g sin(incline) (each is tested against it alone,
+# within 2% (rod) and 3% (fem3d)); 4 ms, coarse mesh.
+SETS = ["rod.length='4 mm'", "rod.diameter='2 mm'", "rod.density=1000.0",
+        "rod.youngs_modulus='10 MPa'", "rod.poisson_ratio=0.3", "damping.time=1e-3",
+        "ground.incline=0.3", "ground.friction=0.5", "run.output_interval=0.001",
+        "run.duration=0.004", "run.stop_when_steady=false", "rod_model.n_elements=8",
+        "rod_model.slip_speed=0.005"]
+
+
+def test_compare_unlit_incline_both_models_agree(tmp_path, capsys):
+    scene_file = tmp_path / "incline.toml"
+    scene_file.write_text('name = "incline"\n')
+    args = ["compare", str(scene_file), "--mesh", "coarse", "--out", str(tmp_path / "c"),
+            "--quiet"]
+    for s in SETS:
+        args += ["--set", s]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "steady_velocity" in out and "fem3d" in out
+    table = json.loads((tmp_path / "c" / "compare.json").read_text())
+    rows = table["rows"]
+    # the mean velocity over 4 ms starting from rest: 1/2 (2/3) g sin(0.3) t
+    expected = 0.5 * (2 / 3) * 9.81 * math.sin(0.3) * 0.004
+    for model in ("rod", "fem3d"):
+        assert abs(rows["mean_velocity"][model] / expected - 1) < 0.06
+    # tolerance: the sum of the two models' own errors against the closed form (2% + 3%)
+    # plus the contact settling at the start, which the two models resolve differently
+    assert abs(rows["mean_velocity"]["relative_difference"]) < 0.06
+    assert (tmp_path / "c" / "compare.png").stat().st_size > 0
