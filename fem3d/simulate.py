@@ -76,6 +76,9 @@ class Fem3dResult:
     def spin(self):
         return self.spin_rate
 
+    def trajectory_arrays(self) -> dict:
+        return dict(t=self.t, x=self.x, spin=self.spin_rate, kinetic=self.kinetic)
+
     def summary(self) -> dict:
         try:
             from rodmodel import __version__
@@ -307,21 +310,10 @@ def _checkpoint(path, state, k, dt, rec_t, rec_x, rec_spin, rec_ke, writer):
 
 
 def write_run(result: Fem3dResult, out) -> Path:
-    """summary.json, scene.toml, trajectory.npz and the rod model's plots."""
-    from rodmodel.output import jsonable, plot_run
-    from rodmodel.scene import scene_to_dict, scene_to_toml
+    """summary.json, scene.toml, trajectory.npz and plots, as the rod model writes them."""
+    from rodmodel.output import write_run as write_rod_layout
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    summary = result.summary()
-    summary["scene_definition"] = scene_to_dict(result.scene)
-    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
-    (out / "scene.toml").write_text(scene_to_toml(result.scene))
-    np.savez_compressed(out / "trajectory.npz", t=result.t, x=result.x, spin=result.spin_rate,
-                        kinetic=result.kinetic)
-    if len(result.t) >= 2:
-        plot_run(result, out)
-    return out
+    return write_rod_layout(result, Path(out))
 
 
 class _FieldWriter:

@@ -24,15 +24,15 @@ def jsonable(v):
 
 
 def write_run(result, out: Path) -> Path:
-    """Write summary.json, scene.toml, trajectory.npz and plots into `out`."""
+    """Write summary.json, scene.toml, trajectory.npz and plots into `out` (either
+    model's result: it needs .summary(), .scene, .t, .x and .trajectory_arrays())."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary = result.summary()
     summary["scene_definition"] = scene_to_dict(result.scene)
     (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
     (out / "scene.toml").write_text(scene_to_toml(result.scene))
-    np.savez_compressed(out / "trajectory.npz", t=result.t, x=result.x, v=result.v, q=result.q,
-                        omega=result.omega)
+    np.savez_compressed(out / "trajectory.npz", **result.trajectory_arrays())
     if len(result.t) >= 2:
         plot_run(result, out)
     return out

@@ -45,6 +45,9 @@ class RodResult:
     rejected_steps: int = 0
     measures: dict = field(default_factory=dict)
 
+    def trajectory_arrays(self) -> dict:
+        return dict(t=self.t, x=self.x, v=self.v, q=self.q, omega=self.omega)
+
     @property
     def spin(self) -> np.ndarray:
         """(n,) mean angular velocity about the rod axis, rad/s."""
