@@ -42,10 +42,9 @@ stored in the state, so the state at t_{n+1} is complete and consistent
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
@@ -53,7 +52,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from . import kernels as kn
-from .contact import ContactLaw, ContactState, ContactSurface, contact_law
+from .contact import ContactLaw, ContactState, ContactSurface
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

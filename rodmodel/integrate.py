@@ -28,7 +28,6 @@ import jax
 import jax.numpy as jnp
 import lineax as lx
 import optimistix as optx
-import numpy as np
 
 
 class BlockTridiagonal(lx.AbstractLinearSolver):

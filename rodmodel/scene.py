@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from dataclasses import dataclass, field, fields, is_dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -538,8 +538,3 @@ def source_direction(src: Source, ground: Ground) -> tuple[float, float, float]:
 
 def effective_depth(src: Source, rod: Rod) -> float:
     return src.depth if src.depth > 0 else rod.radius
-
-
-def replace_section(scene: Scene, **kw) -> Scene:
-    """dataclasses.replace with validation (Scene re-validates in __post_init__)."""
-    return replace(scene, **kw)

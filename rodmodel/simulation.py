@@ -8,11 +8,10 @@ early once that is reached. A failed run keeps every state recorded before the f
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -204,10 +203,8 @@ def _batched_chunk(chunk):
 
 
 def _check_same_structure(scenes, params) -> None:
-    from dataclasses import fields as dc_fields
-
     ref_scene, ref = scenes[0], params[0]
-    static = [f.name for f in dc_fields(ref) if f.metadata.get("static")]
+    static = [f.name for f in fields(ref) if f.metadata.get("static")]
     for s, p in zip(scenes[1:], params[1:]):
         for name in static:
             if getattr(p, name) != getattr(ref, name):
@@ -236,7 +233,3 @@ def _progress(enabled: bool, total: float):
 
     return tqdm(total=total, unit="sim s", bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} "
                 "sim s [{elapsed}<{remaining}]")
-
-
-def replace_scene(result: RodResult, **kw) -> RodResult:
-    return dataclasses.replace(result, **kw)

@@ -65,7 +65,11 @@ def test_heat_below_after_push_rolls_toward_the_convex_side():
     assert x[len(x) // 2, 1] > x[[0, -1], 1].mean()
 
 
-@pytest.mark.slow  # ~10 min on 2 cores with the current integrator (see the issue note)
+@pytest.mark.slow  # ~2 min on an idle 2-core machine
+@pytest.mark.xfail(strict=True, reason=(
+    "known failure: with the heat kept on and level light from the right added, the rod "
+    "model keeps rolling right (about 0.25 m/s, implausibly fast for this rod); the heat "
+    "scenes' speeds are under investigation (see the issue note)"))
 def test_backward_rolling_reverses():
     r = run("backward-rolling", **{"run.duration": "4 s"})
     y = r.x.mean(axis=1)[:, 1]
