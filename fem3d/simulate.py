@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from rodmodel.measures import energy_scale
+from rodmodel.simulation import SimulationError
 from rodmodel.scene import Scene, SceneError, ground_frame
 
 __all__ = ["Fem3dResult", "Fem3dError", "build_model", "simulate", "check_supported",
@@ -46,12 +47,8 @@ def settings(scene: Scene) -> dict:
     return dataclasses.asdict(scene.fem3d)
 
 
-class Fem3dError(RuntimeError):
-    """A run that could not continue; ``.result`` holds the part that ran."""
-
-    def __init__(self, message: str, result: "Fem3dResult"):
-        super().__init__(message)
-        self.result = result
+class Fem3dError(SimulationError):
+    """A 3D run that could not continue; ``.result`` holds the part that ran."""
 
 
 @dataclass

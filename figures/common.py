@@ -28,6 +28,15 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, out: Path, name: str) -> Path:
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{name}.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def velocity_curve(name: str, scene_name: str, vary: str, xlabel: str, out: Path,
                    quick: bool = False, paper_points=(), paper_note: str = "",
                    x_of=None, extra: dict | None = None) -> Path:
@@ -57,12 +66,7 @@ def _finish_velocity_plot(plt, fig, ax, name, xlabel, quick, note, out: Path) ->
         ax.text(0.02, 0.02, note, transform=ax.transAxes, fontsize=7, va="bottom")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / f"{name}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, out, name)
 
 
 def curvature_curves(name: str, scene_name: str, diameters_mm, amplitudes, out: Path,
@@ -114,9 +118,4 @@ def snapshots(name: str, scene_name: str, out: Path, quick: bool = False,
     ax[1].set_ylabel("height z (mm)")
     ax[1].set_title("end-on view")
     fig.suptitle(f"{name}: {title}" + (" (quick settings)" if quick else ""), fontsize=10)
-    fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / f"{name}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, out, name)

@@ -21,9 +21,10 @@ __all__ = ["RodResult", "simulate", "SimulationError"]
 
 
 class SimulationError(RuntimeError):
-    """A run that blew up or could not continue; `.result` holds the good part."""
+    """A run that blew up or could not continue; `.result` holds the good part
+    (a RodResult, or a Fem3dResult for fem3d's subclass)."""
 
-    def __init__(self, message: str, result: "RodResult"):
+    def __init__(self, message: str, result):
         super().__init__(message)
         self.result = result
 
