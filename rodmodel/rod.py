@@ -222,6 +222,13 @@ def eigenstrain_field(t, R, p: RodParams):
     return mean, kstar
 
 
+def lagged_eigenstrain(y, p: RodParams):
+    """The material's own eigenstrain (response time tau_r), from the SI state y:
+    (mean axial eps* (N,), kappa* body (N,3))."""
+    lag = y[:p.n, LAG]
+    return lag[:, 2], jnp.stack([lag[:, 0], lag[:, 1], jnp.zeros(p.n)], axis=-1)
+
+
 def internal_loads(x, v, q, w, mean_eps, kstar, p: RodParams):
     """Elastic + viscous nodal forces (N+1,3) lab and element couples (N,3) body."""
     zero = jnp.zeros((p.n, 3))
@@ -258,12 +265,7 @@ def vector_field(t_s, y_s, p: RodParams):
     R = rot.to_matrix(qn)
 
     mean_f, kstar_f = eigenstrain_field(t, R, p)
-    if p.has_lag:
-        lag = y[:N, LAG]
-        kstar = jnp.stack([lag[:, 0], lag[:, 1], jnp.zeros(N)], axis=-1)
-        mean = lag[:, 2]
-    else:
-        kstar, mean = kstar_f, mean_f
+    mean, kstar = lagged_eigenstrain(y, p) if p.has_lag else (mean_f, kstar_f)
 
     force, couple = internal_loads(x, v, qn, w, mean, kstar, p)
     force = force + p.node_mass[:, None] * (p.gravity + push_acceleration(t, p))
@@ -288,15 +290,61 @@ def vector_field(t_s, y_s, p: RodParams):
 
 # --------------------------------------------------------------------------- diagnostics
 def energies(t, y_s, p: RodParams):
-    """(kinetic, elastic w.r.t. the eigenstrain field at time t (s), gravitational), J."""
+    """(kinetic, elastic w.r.t. the material's eigenstrain at time t (s), gravitational), J."""
     y = to_si(y_s, p)
     N = p.n
     x, v, q, w = y[:, X], y[:, V], rot.normalize(y[:N, Q]), y[:N, W]
     kin = 0.5 * jnp.sum(p.node_mass * jnp.sum(v**2, -1)) + 0.5 * jnp.sum(p.body_inertia * w**2)
     sig, kap = strains(x, q, jnp.zeros((N, 3)), p)
-    mean, kstar = eigenstrain_field(t, rot.to_matrix(q), p)
+    if p.has_lag:  # the material's own (lagged) eigenstrain
+        mean, kstar = lagged_eigenstrain(y, p)
+    else:
+        mean, kstar = eigenstrain_field(t, rot.to_matrix(q), p)
     sig = sig.at[:, 2].add(-mean)
     kap = kap - 0.5 * (kstar[:-1] + kstar[1:])
     ela = 0.5 * p.l0 * (jnp.sum(p.S * sig**2) + jnp.sum(p.B * kap**2))
     grav = -jnp.sum(p.node_mass * (x @ p.gravity))
     return kin, ela, grav
+
+
+def power_budget(t, y_s, p: RodParams):
+    """Where the mechanical energy comes from and goes, at one state (W):
+
+    stimulus  power of the elastic stresses on the rate of the eigenstrain field,
+              -(n_el . d sigma*/dt + m_el . d kappa*/dt) l0 summed: the drive (the field
+              moves through the material as the rod turns, or changes on its schedule);
+    viscous   Kelvin–Voigt dissipation, beta (dsigma S dsigma + dkappa B dkappa) l0 >= 0;
+    contact   power of the ground's forces and couples (penalty, contact damping and
+              friction; negative: friction and impact losses);
+    push      power of the pushes.
+    d/dt (kinetic + elastic + gravitational) = stimulus - viscous + contact + push.
+    """
+    y = to_si(y_s, p)
+    N = p.n
+    x, v = y[:, X], y[:, V]
+    q_raw, w = y[:N, Q], y[:N, W]
+    qn = rot.normalize(q_raw)
+    zero = jnp.zeros((N, 3))
+    fn = lambda xx, ph: strains(xx, qn, ph, p)  # noqa: E731
+    (sig, kap), (dsig, dkap) = jax.jvp(fn, (x, zero), (v, w))
+
+    if p.has_lag:  # the material's lagged eigenstrain is a state with its own rate
+        mean, kstar = lagged_eigenstrain(y, p)
+        mean_f, kstar_f = eigenstrain_field(t, rot.to_matrix(qn), p)
+        dmean = (mean_f - mean) / p.tau_r
+        dkstar = (kstar_f - kstar).at[:, 2].set(0.0) / p.tau_r
+    else:  # the field moves with time (schedule) and through the turning material
+        star = lambda tt, phi: eigenstrain_field(  # noqa: E731
+            tt, rot.to_matrix(rot.multiply(qn, rot.small_rotation(phi))), p)
+        (mean, kstar), (dmean, dkstar) = jax.jvp(star, (t, zero), (jnp.ones_like(t), w))
+    n_el = p.S[2] * (sig[:, 2] - mean)
+    m_el = p.B * (kap - 0.5 * (kstar[:-1] + kstar[1:]))
+    stimulus = -p.l0 * (jnp.sum(n_el * dmean) + jnp.sum(m_el * 0.5 * (dkstar[:-1] + dkstar[1:])))
+    viscous = p.beta * p.l0 * (jnp.sum(p.S * dsig**2) + jnp.sum(p.B * dkap**2)) \
+        if p.has_damping else jnp.zeros(())
+    contact = jnp.zeros(())
+    if p.has_ground:
+        fc, cc = ground_contact(x, v, rot.to_matrix(qn), w, p)
+        contact = jnp.sum(fc * v) + jnp.sum(cc * w)
+    push = jnp.sum(p.node_mass * (v @ push_acceleration(t, p)))
+    return dict(stimulus=stimulus, viscous=viscous, contact=contact, push=push)

@@ -37,6 +37,8 @@ class RodResult:
     v: np.ndarray  # (n, N+1, 3) node velocities, m/s
     q: np.ndarray  # (n, N, 4) element quaternions
     omega: np.ndarray  # (n, N, 3) body angular velocities, rad/s
+    lag: np.ndarray | None = None  # (n, N, 3) lagged eigenstrain [kappa*_1, kappa*_2
+    #                                 (1/m, body), mean eps*] when the scene has tau_r
     status: str = "completed"  # completed | steady | failed
     message: str = ""
     compile_time: float = 0.0
@@ -46,7 +48,45 @@ class RodResult:
     measures: dict = field(default_factory=dict)
 
     def trajectory_arrays(self) -> dict:
-        return dict(t=self.t, x=self.x, v=self.v, q=self.q, omega=self.omega)
+        arrays = dict(t=self.t, x=self.x, v=self.v, q=self.q, omega=self.omega)
+        if self.lag is not None:
+            arrays["eigenstrain_lag"] = self.lag
+        return arrays
+
+    def states(self) -> np.ndarray:
+        """(n, N+1, W) the recorded states in the rod model's SI layout (rod.X, V, ...)."""
+        pad = lambda a: np.pad(a, ((0, 0), (0, 1), (0, 0)))  # noqa: E731
+        cols = [self.x, self.v, pad(self.q), pad(self.omega)]
+        if self.lag is not None:
+            cols.append(pad(self.lag))
+        return np.concatenate(cols, axis=2)
+
+    def power(self) -> dict:
+        """The power budget of every recorded state (rod.power_budget), (n,) arrays, W:
+        stimulus (the drive), viscous (>= 0, lost), contact (friction and impacts) and
+        push; their sum (viscous counted negative) is d(energy)/dt."""
+        import jax
+        import jax.numpy as jnp
+
+        from . import rod
+
+        p = rod.make_params(self.scene)
+        budget = jax.jit(jax.vmap(lambda t, y: rod.power_budget(t, rod.to_scaled(y, p), p)))
+        out = budget(jnp.asarray(self.t), jnp.asarray(self.states()))
+        return {k: np.asarray(v) for k, v in out.items()}
+
+    def energy(self) -> dict:
+        """Kinetic, elastic (w.r.t. the current eigenstrain) and gravitational energy of
+        every recorded state, (n,) arrays, J."""
+        import jax
+        import jax.numpy as jnp
+
+        from . import rod
+
+        p = rod.make_params(self.scene)
+        e = jax.jit(jax.vmap(lambda t, y: jnp.stack(rod.energies(t, rod.to_scaled(y, p), p))))
+        out = np.asarray(e(jnp.asarray(self.t), jnp.asarray(self.states())))
+        return dict(kinetic=out[:, 0], elastic=out[:, 1], gravitational=out[:, 2])
 
     @property
     def spin(self) -> np.ndarray:
@@ -181,7 +221,8 @@ def simulate_batch(scenes: list[Scene], progress: bool = False) -> list[RodResul
         keep = (np.arange(len(t_all)) <= last) & (t_all <= run.duration * (1 + 1e-9))
         t, Yb = t_all[keep], Y_all[b, keep]
         res = RodResult(scene=scene, t=t, x=Yb[:, :, 0:3], v=Yb[:, :, 3:6],
-                        q=Yb[:, :N, 6:10], omega=Yb[:, :N, 10:13], status=status[b],
+                        q=Yb[:, :N, 6:10], omega=Yb[:, :N, 10:13],
+                        lag=Yb[:, :N, 13:16] if p0.has_lag else None, status=status[b],
                         message=message[b], compile_time=compile_time, run_time=run_time,
                         steps=int(steps[b]), rejected_steps=int(rejected[b]))
         if len(t) >= 2:

@@ -87,17 +87,39 @@ def test_energy_is_conserved_without_damping_friction_or_stimulus():
         run=Run(duration=1.0, output_interval=0.01, stop_when_steady=False),
         rod_model=RodModelSettings(n_elements=8, rtol=1e-6, atol=1e-8))
     res = simulate(scene)
-    p = rod.make_params(scene)
-    ys = np.concatenate([res.x, res.v, np.pad(res.q, ((0, 0), (0, 1), (0, 0))),
-                         np.pad(res.omega, ((0, 0), (0, 1), (0, 0)))], axis=2)
-    ys = rod.to_scaled(jnp.asarray(ys), p)
-    E = np.array([sum(float(e) for e in rod.energies(t, y, p)) for t, y in zip(res.t, ys)])
+    E = sum(res.energy().values())
     after = res.t > 0.05
     period = 2 * math.pi / (22.37 / scene.rod.length**2 * math.sqrt(
         scene.rod.youngs_modulus * scene.rod.second_moment / (scene.rod.density * scene.rod.area)))
     assert (res.t[-1] - 0.05) / period > 8  # many oscillation periods
     assert E[after].max() > 0
     assert np.ptp(E[after]) / E[after].mean() < 0.02
+
+
+@pytest.mark.parametrize("response_time", [0.0, 0.05])
+def test_power_budget_closes(response_time):
+    """Rolling under light with damping, friction and (optionally) a response lag: the
+    change of kinetic + elastic + gravitational energy equals the time integral of the
+    stimulus power minus viscous dissipation plus the ground's power (rod.power_budget,
+    computed independently of the integrator from each recorded state)."""
+    scene = Scene(
+        rod=Rod(density=1.1e6, response_time=response_time), damping=Damping(0.08),
+        stimulus=(Source(kind="light", elevation=math.radians(60)),),
+        run=Run(duration=0.3, output_interval=0.002, stop_when_steady=False),
+        rod_model=RodModelSettings(n_elements=8, rtol=1e-5, atol=1e-7))
+    res = simulate(scene)
+    P = res.power()
+    E = sum(res.energy().values())
+    # from 0.05 s on: the first milliseconds after the light switches on are a
+    # viscous transient faster than the records, which the trapezoidal rule cannot follow
+    keep = res.t >= 0.05
+    t, E = res.t[keep], E[keep]
+    net = (P["stimulus"] - P["viscous"] + P["contact"] + P["push"])[keep]
+    work = np.concatenate([[0.0], np.cumsum(0.5 * (net[1:] + net[:-1]) * np.diff(t))])
+    drive = np.trapezoid(P["stimulus"][keep], t)
+    assert drive > 0 and np.all(P["viscous"] >= 0)
+    assert np.abs(P["contact"]).max() > 0  # friction and contact take part
+    assert np.abs((E - E[0]) - work).max() < 0.01 * drive
 
 
 def test_vector_field_is_objective():
