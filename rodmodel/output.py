@@ -74,6 +74,24 @@ def plot_run(result, out: Path) -> None:
     fig.savefig(out / "cm_path.png", dpi=110)
     plt.close(fig)
 
+    if hasattr(result, "power"):  # the rod model's power budget: why it rolls this fast
+        P = result.power()
+        fig, axp = plt.subplots(figsize=(7, 4))
+        uw = 1e6
+        axp.plot(result.t, P["stimulus"] * uw, label="drive: stress power on the eigenstrain")
+        axp.plot(result.t, -P["viscous"] * uw, label="Kelvin-Voigt dissipation (-)")
+        axp.plot(result.t, P["contact"] * uw, label="ground: friction and contact")
+        if np.any(P["push"]):
+            axp.plot(result.t, P["push"] * uw, label="push")
+        axp.set_xlabel("time (s)")
+        axp.set_ylabel("power (uW)")
+        axp.set_title(f"{scene.name}: power budget")
+        axp.legend(fontsize=8)
+        axp.grid(alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(out / "power.png", dpi=110)
+        plt.close(fig)
+
     fig = plt.figure(figsize=(6, 4.5))
     ax3 = fig.add_subplot(projection="3d")
     for k, i in enumerate(np.linspace(0, len(result.t) - 1, n_snap).astype(int)):
@@ -110,7 +128,13 @@ def print_summary(result, out: Path | None = None) -> None:
         f"curvature radius {m.get('radius_of_curvature', math.inf) * mm:.4g} mm (3D), "
         f"{m.get('ground_radius_of_curvature', math.inf) * mm:.4g} mm (on the ground)",
     ]
+    power = result.summary().get("power_W") if hasattr(result, "mean_power") else None
+    if power:
+        uw = 1e6
+        lines.append(f"power budget     drive {power['stimulus'] * uw:.4g} uW = viscous "
+                     f"{power['viscous'] * uw:.4g} uW + friction/contact "
+                     f"{-power['contact'] * uw:.4g} uW + d(energy)/dt (last window)")
     if out is not None:
         lines.append(f"written          {out}/summary.json, trajectory.npz, cm_path.png, "
-                     "snapshots.png")
+                     "snapshots.png" + (", power.png" if power else ""))
     print("\n".join(lines))

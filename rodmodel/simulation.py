@@ -70,10 +70,12 @@ class RodResult:
 
         from . import rod
 
-        p = rod.make_params(self.scene)
-        budget = jax.jit(jax.vmap(lambda t, y: rod.power_budget(t, rod.to_scaled(y, p), p)))
-        out = budget(jnp.asarray(self.t), jnp.asarray(self.states()))
-        return {k: np.asarray(v) for k, v in out.items()}
+        if self.__dict__.get("_power") is None or len(self._power["push"]) != len(self.t):
+            p = rod.make_params(self.scene)
+            budget = jax.jit(jax.vmap(lambda t, y: rod.power_budget(t, rod.to_scaled(y, p), p)))
+            out = budget(jnp.asarray(self.t), jnp.asarray(self.states()))
+            self._power = {k: np.asarray(v) for k, v in out.items()}
+        return dict(self._power)
 
     def energy(self) -> dict:
         """Kinetic, elastic (w.r.t. the current eigenstrain) and gravitational energy of
@@ -110,7 +112,20 @@ class RodResult:
             "n_elements": self.scene.rod_model.n_elements,
             "integrator": self.scene.rod_model.integrator,
             **self.measures,
+            "power_W": self.mean_power(),
         }
+
+    def mean_power(self) -> dict:
+        """The power budget (W) averaged over the last steady window: what drives the
+        rolling (stimulus) and where it goes (viscous, contact: friction and impacts)."""
+        if len(self.t) < 2:
+            return {}
+        P = self.power()
+        last = self.t >= self.t[-1] - self.scene.run.steady_window
+        span = self.t[last][-1] - self.t[last][0]
+        if span <= 0:
+            return {k: float(v[-1]) for k, v in P.items()}
+        return {k: float(np.trapezoid(v[last], self.t[last]) / span) for k, v in P.items()}
 
 
 def simulate(scene: Scene, progress: bool = False) -> RodResult:

@@ -35,8 +35,10 @@ def test_run_writes_summary_trajectory_and_plots(capsys, tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "completed"
     assert summary["simulated_time"] == 0.1 or abs(summary["simulated_time"] - 0.1) < 1e-9
-    for f in ("trajectory.npz", "cm_path.png", "snapshots.png", "scene.toml"):
+    for f in ("trajectory.npz", "cm_path.png", "snapshots.png", "power.png", "scene.toml"):
         assert (out / f).stat().st_size > 0
+    assert summary["power_W"]["stimulus"] > 0 and summary["power_W"]["viscous"] > 0
+    assert "power budget" in text
 
 
 def test_map_rejects_bad_vary_before_compute(capsys):
