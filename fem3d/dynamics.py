@@ -33,10 +33,10 @@ stored in the state, so the state at t_{n+1} is complete and consistent
   state is exact), the tangent omits d eps / d u (lagged by one iteration).
   With a response time tau_r > 0 the material eigenstrain relaxes exactly for
   a field held over the step: eps_{n+1} = f + (eps_n - f) exp(-dt / tau_r).
-* Newton with a backtracking line search on ||r||, modified Newton (the
-  factorization is kept across iterations and steps while the residual falls
-  at least by ``reuse_ratio`` per iteration, refreshed otherwise, invalidated
-  when dt changes), step halving on non-convergence, growth by ``grow`` after
+* Newton with a backtracking line search on ||r|| (full Newton by default;
+  with ``reuse_ratio`` > 0, modified Newton: the factorization is kept across
+  iterations and steps while the residual falls at least by that factor per
+  iteration, refreshed otherwise, invalidated when dt changes), step halving on non-convergence, growth by ``grow`` after
   ``easy_steps`` steps that converged in <= ``easy_iterations`` iterations, and
   :class:`ConvergenceError` below ``dt_min``.
 """
@@ -476,7 +476,12 @@ class StepControl:
     utol: float = 1e-9           # increment tolerance relative to length_scale
     length_scale: float = 1.0    # m
     max_line_search: int = 5
-    reuse_ratio: float = 0.3     # keep a factorization while ||r|| falls by this per iteration
+    # keep a factorization while ||r|| falls by this factor per iteration; 0 = refresh
+    # every iteration (full Newton). The assembly computes the tangent anyway and costs
+    # far more than the factorization (coarse mesh: 0.28 s against 0.025 s), so fewer
+    # iterations win: phototropic-flat, coarse, 6 ms: 53 iterations / 25.7 s at 0
+    # against 98 / 35.9 s at 0.3
+    reuse_ratio: float = 0.0
     max_travel: float = 0.05     # fraction of R a node may travel per step (accuracy cap)
 
 

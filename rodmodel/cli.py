@@ -7,6 +7,7 @@
     stimroll figures [fig11 ...] [--quick]  regenerate the paper's figures
     stimroll fem NAME|FILE ...           the 3D reference (fem3d)
     stimroll compare NAME|FILE ...       both models on the same scene
+    stimroll validate [fig11 ...] [--fem-mesh PRESET] [--quick]  the validation report
 """
 
 from __future__ import annotations
@@ -123,6 +124,17 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_validate(args) -> int:
+    _enable_compilation_cache()
+    from validation.report import validate
+
+    out = Path(args.out or "runs/validate")
+    path = validate(args.names or None, quick=args.quick, fem_mesh=args.fem_mesh, out=out,
+                    progress=not args.quiet)
+    print(f"written {path} (and report.json, one PNG per figure)")
+    return 0
+
+
 def cmd_fem(args) -> int:
     try:
         from fem3d.cli import run as fem_run
@@ -154,6 +166,15 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("--quick", action="store_true", help="reduced settings (seconds)")
     fig.add_argument("--out", help="output folder (default figures/out)")
     fig.set_defaults(fn=cmd_figures)
+    val = sub.add_parser("validate", help="validation report: the rod model on Figs. 9-13, "
+                         "refined, and against fem3d")
+    val.add_argument("names", nargs="*", help="fig09 ... fig13 (default: all)")
+    val.add_argument("--fem-mesh", help="also run fem3d on every point with this mesh preset "
+                     "(coarse/medium/fine; hours per point)")
+    val.add_argument("--quick", action="store_true", help="reduced settings (shapes only)")
+    val.add_argument("--out", help="output folder (default runs/validate)")
+    val.add_argument("--quiet", action="store_true", help="no progress bar")
+    val.set_defaults(fn=cmd_validate)
     for name, fn, hlp in [("show", cmd_show, "print a scene as TOML"),
                           ("run", cmd_run, "run a scene with the rod model"),
                           ("map", cmd_map, "parameter map with the rod model (batched)"),

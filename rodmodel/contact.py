@@ -5,8 +5,8 @@ their lowest point r = c - R n_perp/|n_perp| (c the section centre, n_perp the p
 normal projected on the section plane); the end sections carry half an element's
 penalty (they stand for half an element) and keep the rod's ends out of the ground. The
 normal force is a smoothed penalty on the penetration (stiffness from the rod's weight,
-see rod.make_params) plus a light contact damping that only acts while touching, to keep
-impacts stable. Friction acts on the slip velocity of the contact point including the
+see rod.make_params) plus a contact damping (critical by default) that only acts while
+touching, to keep impacts from ringing. Friction acts on the slip velocity of the contact point including the
 section's spin, v_c = v + omega x (r - c), so rolling without slip costs nothing; it is
 Coulomb's law regularised over the slip speed v_slip (a numerical parameter: results are
 reported converged in it).

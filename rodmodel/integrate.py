@@ -93,14 +93,30 @@ class BlockTridiagonal(lx.AbstractLinearSolver):
         return True
 
 
-def make_solver(name: str, n_blocks: int, width: int):
-    """The diffrax solver for `name`, with the block-tridiagonal Newton solve."""
+def make_solver(name: str, n_blocks: int, width: int, newton: str = "newton"):
+    """The diffrax solver for `name`, its stages solved by `newton` ('chord', 'newton',
+    'verychord') with the block-tridiagonal linear solve."""
     linsolve = BlockTridiagonal(n_blocks, width)
-    # Full Newton (a fresh Jacobian each iteration): the stretch/shear directions rotate
-    # with the rod, so diffrax's default VeryChord (one Jacobian per step) diverged at
-    # moderate steps and forced ~10x more, smaller steps (measured: 286 steps with 90
-    # rejected against 28 with 1, over the same 0.1 s of rolling; 5x less wall time).
-    root = diffrax.with_stepsize_controller_tols(optx.Newton)(linear_solver=linsolve)
+    # Full Newton (a fresh Jacobian per iteration) is the default: robust everywhere.
+    # Building the Jacobian (3W JVPs) is ~95% of an iteration, so reusing it pays where
+    # Newton converges in few iterations anyway. Measured on the light-angle scene, 50
+    # elements, 2 cores (same steps, velocity identical): 0.5 s at rho = 1.1e6: Newton
+    # 8.98 s, Chord (one Jacobian per stage) 6.90 s; 1 s at rho = 1.1e3: 20.6 s against
+    # 16.1 s. But Chord converges only linearly: on an undamped vibrating rod at rtol
+    # 1e-6 (test_energy_is_conserved...) it took 388 s where Newton takes seconds, and
+    # 163 s on a sliding rod. One Jacobian per step (diffrax's VeryChord, with kappa =
+    # 0.3 instead of 0.01) is faster still on smooth runs (4.4 s) but diverges in stiff
+    # transients, where the stretch/shear directions rotate with the rod within a step
+    # (17,141 steps instead of 1,095 at rho = 1.1e3).
+    if newton == "chord":
+        root = diffrax.with_stepsize_controller_tols(optx.Chord)(linear_solver=linsolve)
+    elif newton == "newton":
+        root = diffrax.with_stepsize_controller_tols(optx.Newton)(linear_solver=linsolve)
+    elif newton == "verychord":
+        root = diffrax.with_stepsize_controller_tols(diffrax.VeryChord)(
+            linear_solver=linsolve, kappa=0.3)
+    else:
+        raise ValueError(f"rod_model.newton: unknown root finder {newton!r}")
     if name == "kvaerno3":
         return diffrax.Kvaerno3(root_finder=root)
     if name == "kvaerno5":
@@ -112,12 +128,13 @@ def make_solver(name: str, n_blocks: int, width: int):
 
 @functools.lru_cache(maxsize=32)
 def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: float,
-               atol: float, n_jumps: int, n_out: int, max_steps: int = 100_000):
+               atol: float, n_jumps: int, n_out: int, max_steps: int = 100_000,
+               newton: str = "newton"):
     """A jitted function integrating from t0 over n_out output intervals of length dt_out
     (all scaled time). Returns (ys (n_out, ...), ok flag, steps, rejected steps).
     Cached on the structure, so runs of scenes with the same structure compile once;
     the times of stimulus/push discontinuities (n_jumps of them) are an argument."""
-    solver = make_solver(integrator, n_blocks, width)
+    solver = make_solver(integrator, n_blocks, width, newton)
     term = diffrax.ODETerm(vector_field)
 
     @jax.jit

@@ -126,7 +126,11 @@ def make_params(scene: Scene) -> RodParams:
     w_e = r.density * A * l0 * g_eff
     delta = m.contact_penetration * r.radius
     k_c = w_e / delta
-    c_c = 2 * 0.3 * math.sqrt(k_c * r.density * A * l0)
+    # critically damped by default: the contact mode (sqrt(g / delta), independent of the
+    # density) stops ringing after impacts, which halved the steps of the real-density
+    # light-angle transient and left the steady velocity unchanged (1.3343 mm/s at 0.3
+    # and at 1.0 of critical, 16 elements)
+    c_c = 2 * m.contact_damping * math.sqrt(k_c * r.density * A * l0)
     t_ref = reference_time(scene)
     src = source_arrays(scene)
     s_edges = np.linspace(0.0, 1.0, N + 1)

@@ -172,12 +172,19 @@ class RodModelSettings:
     n_elements: int = field(default=30, metadata=dict(doc="rod elements along the length"))
     integrator: str = field(default="kvaerno3", metadata=dict(
         doc="'kvaerno3' (default), 'kvaerno5', 'implicit_euler' (diffrax, implicit)"))
+    newton: str = field(default="newton", metadata=dict(
+        doc="implicit stages' root finder: 'newton' (a Jacobian per iteration, default), "
+            "'chord' (one per stage: ~25% faster on damped rolling, far slower on "
+            "undamped or tight-tolerance runs), 'verychord' (one per step: fastest on "
+            "smooth runs, far slower through stiff transients)"))
     rtol: float = _q(1e-4, "", gt=0.0, lt=1.0, doc="relative tolerance of the step control")
     atol: float = _q(1e-6, "", gt=0.0, lt=1.0, doc="absolute tolerance, in scaled units")
     slip_speed: float = _q(0.002, "", gt=0.0, doc="friction regularisation: slip speed "
                            "scale as a fraction of the reference speed R/t_ref")
     contact_penetration: float = _q(2e-3, "", gt=0.0, lt=0.5, doc="penetration under the "
                                     "rod's own weight as a fraction of R (sets the penalty)")
+    contact_damping: float = _q(1.0, "", ge=0.0, doc="normal contact damping as a fraction "
+                                "of critical (per element); only keeps impacts from ringing")
 
 
 @dataclass(frozen=True)
@@ -224,6 +231,7 @@ class Scene:
 _LIST_SECTIONS = {"stimulus": Source, "push": Push}
 _KINDS = ("light", "heat")
 _INTEGRATORS = ("kvaerno3", "kvaerno5", "implicit_euler")
+_ROOT_FINDERS = ("chord", "newton", "verychord")
 
 
 # --------------------------------------------------------------------------- validation
@@ -257,6 +265,8 @@ def _validate_scene(s: Scene) -> None:
     if not (isinstance(m.n_elements, int) and 4 <= m.n_elements <= 2000):
         raise SceneError(f"rod_model.n_elements: need an integer from 4 to 2000, "
                          f"got {m.n_elements!r}")
+    if m.newton not in _ROOT_FINDERS:
+        raise SceneError(f"rod_model.newton: must be one of {_ROOT_FINDERS}, got {m.newton!r}")
     if m.integrator not in _INTEGRATORS:
         raise SceneError(f"rod_model.integrator: must be one of {_INTEGRATORS}, "
                          f"got {m.integrator!r}")

@@ -111,6 +111,7 @@ class RodResult:
             "rejected_steps": self.rejected_steps,
             "n_elements": self.scene.rod_model.n_elements,
             "integrator": self.scene.rod_model.integrator,
+            "newton": self.scene.rod_model.newton,
             **self.measures,
             "power_W": self.mean_power(),
         }
@@ -167,7 +168,7 @@ def simulate_batch(scenes: list[Scene], progress: bool = False) -> list[RodResul
     jumps = jnp.asarray([[t / Tb for t in j] or [0.0] for j, Tb in zip(jump_ts, T)])
     m = s0.rod_model
     chunk = _batched_chunk(make_chunk(rod.vector_field, m.integrator, p0.n + 1, p0.width,
-                                      m.rtol, m.atol, n_jumps, n_out))
+                                      m.rtol, m.atol, n_jumps, n_out, newton=m.newton))
     scales = np.stack([np.asarray(rod.to_si(jnp.ones((1, p.width)), p))[0] for p in params])
     e_ref = np.array([energy_scale(s) for s in scenes])
 
@@ -224,6 +225,11 @@ def simulate_batch(scenes: list[Scene], progress: bool = False) -> list[RodResul
         # already cut there); finite input keeps the batch's solver healthy
         Y = jnp.asarray(np.where(np.isfinite(ys[:, -1]), ys[:, -1], traj[0])
                         / scales[:, None, :])
+        # the next chunk starts at this chunk's mean accepted step, not from a tiny
+        # step that the controller would have to grow again (half the steps of a
+        # steadily rolling run went into that ramp)
+        accepted = np.maximum(np.asarray(ns) - np.asarray(nr), 1)
+        dt0 = jnp.asarray(np.where(ok, n_out * dt_out / T / accepted, 1e-3 * chunk_time / T))
     if bar:
         bar.close()
     run_time = time.perf_counter() - t0_wall - compile_time
@@ -268,6 +274,7 @@ def _check_same_structure(scenes, params) -> None:
                 raise SceneError(f"scenes {ref_scene.name!r} and {s.name!r} differ in "
                                  f"structure ({name}); a batch needs the same structure")
         if s.run != ref_scene.run or s.rod_model.integrator != ref_scene.rod_model.integrator \
+                or s.rod_model.newton != ref_scene.rod_model.newton \
                 or (s.rod_model.rtol, s.rod_model.atol) != (ref_scene.rod_model.rtol,
                                                             ref_scene.rod_model.atol):
             raise SceneError(f"scenes {ref_scene.name!r} and {s.name!r} differ in run or "

@@ -70,3 +70,24 @@ def test_map_tiny(tmp_path, capsys):
         "light.angle": "40 deg"}))
     v = float(ds["steady_velocity"].sel({"light.angle": 40.0}))
     assert abs(v - single.measures["steady_velocity"]) <= 1e-6 * abs(v)
+
+
+def test_validate_rejects_bad_input_before_compute(capsys, tmp_path):
+    assert main(["validate", "fig99", "--out", str(tmp_path / "v"), "--quiet"]) == 2
+    assert "unknown figure" in capsys.readouterr().err
+    assert main(["validate", "fig11", "--fem-mesh", "huge", "--out", str(tmp_path / "v"),
+                 "--quiet"]) == 2
+    assert "unknown preset 'huge'" in capsys.readouterr().err
+    assert not (tmp_path / "v").exists()
+
+
+def test_validate_writes_the_report(capsys, tmp_path):
+    out = tmp_path / "v"
+    assert main(["validate", "fig11", "--quick", "--out", str(out), "--quiet"]) == 0
+    text = (out / "report.md").read_text()
+    assert "## fig11" in text and "3D not run" in text and "numerical error" in text
+    cases = json.loads((out / "report.json").read_text())
+    rows = cases[0]["rows"]
+    assert [r["light.angle"] for r in rows] == [45.0, 60.0]
+    assert all(r["rod_steady_velocity"] > 0 for r in rows)  # toward the light
+    assert (out / "fig11.png").stat().st_size > 0

@@ -95,7 +95,9 @@ def test_cylinder_rolls_down_an_incline_without_slip():
     res = simulate(scene)
     acc = _downhill_acceleration(res, scene)
     assert acc == pytest.approx(2 / 3 * 9.81 * math.sin(a), rel=0.03)
-    v = np.gradient(ground_coordinates(res.x.mean(axis=1), scene)[:, 1], res.t)
+    # second-order end differences: a first-order one lags the accelerating rod by
+    # a dt / 2, about 5% of v here
+    v = np.gradient(ground_coordinates(res.x.mean(axis=1), scene)[:, 1], res.t, edge_order=2)
     assert res.spin_rate[-1] * R == pytest.approx(-v[-1], rel=0.03)  # no slip: omega R = v
 
 

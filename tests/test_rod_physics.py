@@ -85,7 +85,9 @@ def test_energy_is_conserved_without_damping_friction_or_stimulus():
         stimulus=(Source(kind="light", amplitude=-0.01, elevation=0.0,
                          schedule=((0.0, 0.0), (0.02, 1.0), (0.04, 0.0))),),
         run=Run(duration=1.0, output_interval=0.01, stop_when_steady=False),
-        rod_model=RodModelSettings(n_elements=8, rtol=1e-6, atol=1e-8))
+        # rtol 1e-5: the undamped axial vibration forces small steps (32k steps, 83 s;
+        # 1e-6 took ~400 s); the energy still holds to 0.08%
+        rod_model=RodModelSettings(n_elements=8, rtol=1e-5, atol=1e-7))
     res = simulate(scene)
     E = sum(res.energy().values())
     after = res.t > 0.05

@@ -1,0 +1,214 @@
+"""Validation report: the rod model on the parameter sets of the paper's Figs. 9-13,
+its own discretisation error, and the 3D reference where it was run.
+
+    stimroll validate [--figures fig11 fig12 ...] [--fem-mesh coarse] [--quick] [--out DIR]
+
+For each figure's points the rod model runs twice, batched (jax.vmap): at the scene's
+settings and refined (twice the elements, rtol / 10, half the friction regularisation);
+their difference is the rod model's numerical error. With ``--fem-mesh`` every point
+also runs in fem3d and the report gives the rod model's difference from it against the
+5% target (Figs. 11-13). Without it the 3D column says "not run": a 3D point of the
+13 mm rod costs hours on 2 cores (see the README's performance section), so it is run
+by hand, never silently assumed. Writes ``report.md``, ``report.json`` and one PNG per
+figure.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rodmodel.output import jsonable
+from rodmodel.scene import builtin_scene, with_updates
+
+TARGET = 0.05  # rod model against the converged 3D velocity, Figs. 11-13
+
+
+@dataclass(frozen=True)
+class Case:
+    figure: str
+    scene: str
+    vary: str  # a --vary spec (validation.maps.parse_vary)
+    quick_vary: str
+    paper: str  # what the paper reports for it
+    targeted: bool  # held to TARGET against 3D
+
+
+CASES = (
+    Case("fig11", "light-angle", "light.angle=30,45,60,75,90", "light.angle=45,60",
+         "FE 1.35 mm/s near 60 deg (fastest), no rolling at 90 deg", True),
+    Case("fig12", "light-angle", "rod.diameter=0.58,0.76,1.32", "rod.diameter=0.58,0.76",
+         "slower as the rod thickens", True),
+    Case("fig13", "light-angle", "rod.length=8,13,19", "rod.length=8,13",
+         "weakly faster as the rod lengthens", True),
+    Case("fig09", "thermal-curvature", "heat.amplitude=-0.03,-0.05,-0.08",
+         "heat.amplitude=-0.03,-0.05", "velocity falls as the radius of curvature grows",
+         False),
+    Case("fig10", "nylon", "heat.amplitude=-0.005,-0.01,-0.018", "heat.amplitude=-0.005,-0.01",
+         "velocity rises with curvature", False),
+)
+
+QUICK = {"rod_model.n_elements": 8, "run.duration": "0.2 s", "run.stop_when_steady": False,
+         "run.output_interval": "0.02 s"}
+
+
+def refined(scene):
+    m = scene.rod_model
+    return with_updates(scene, {"rod_model.n_elements": 2 * m.n_elements,
+                                "rod_model.rtol": m.rtol / 10,
+                                "rod_model.slip_speed": m.slip_speed / 2})
+
+
+def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
+             progress: bool = False) -> dict:
+    """The rows of one figure: parameter value, rod velocity (scene settings and
+    refined), their relative difference, and the 3D velocity if ``fem_mesh``."""
+    from validation.maps import map_scenes, parse_vary, run_map
+
+    from .compare import relative_difference
+
+    scene = builtin_scene(case.scene)
+    if quick:
+        scene = with_updates(scene, QUICK)
+    axis = parse_vary(scene, case.quick_vary if quick else case.vary)
+    base = run_map(scene, [axis], progress=progress)
+    fine = run_map(refined(scene), [axis], progress=progress)
+    fem = [None] * len(axis.values)
+    if fem_mesh:
+        from fem3d.simulate import simulate as simulate_fem
+
+        fem = [simulate_fem(with_updates(s, {"fem3d.mesh": fem_mesh}), progress=progress)
+               for s in map_scenes(scene, [axis])]
+    rows = []
+    for i, value in enumerate(axis.values):
+        v, vf = float(base["steady_velocity"][i]), float(fine["steady_velocity"][i])
+        v3 = fem[i].measures.get("steady_velocity", math.nan) if fem[i] else math.nan
+        rows.append({
+            axis.key: value, "unit": axis.unit,
+            "rod_steady_velocity": v, "rod_refined_steady_velocity": vf,
+            "rod_numerical_error": relative_difference(v, vf),
+            "rod_radius_of_curvature": float(base["radius_of_curvature"][i]),
+            "rod_status": str(base["status"][i]),
+            "fem3d_steady_velocity": v3,
+            "rod_vs_fem3d": relative_difference(v, v3),
+        })
+    return {"figure": case.figure, "scene": case.scene, "key": axis.key, "paper": case.paper,
+            "targeted": case.targeted, "fem3d_mesh": fem_mesh, "rows": rows,
+            "rod_run_time_s": float(base.attrs["run_time_s"])}
+
+
+def _pct(x: float) -> str:
+    return "—" if not math.isfinite(x) else f"{100 * x:+.2f}%"
+
+
+def _mm(x: float) -> str:
+    return "not run" if not math.isfinite(x) else f"{1e3 * x:.4g}"
+
+
+def markdown(cases: list[dict], quick: bool) -> str:
+    lines = ["# stimroll validation report", ""]
+    if quick:
+        lines += ["**Quick settings (8 elements, 0.2 s runs): shapes only, not values.**", ""]
+    lines += [f"Target: the rod model within {TARGET:.0%} of the converged 3D velocity on "
+              "every case of Figs. 11-13. *Numerical error* is the rod model against itself "
+              "refined (2x elements, rtol / 10, half the friction regularisation).", ""]
+    for c in cases:
+        key = c["key"]
+        lines += [f"## {c['figure']} ({c['scene']}, varying {key})", "",
+                  f"Paper: {c['paper']}.", ""]
+        lines += [f"| {key} ({c['rows'][0]['unit']}) | rod v (mm/s) | refined (mm/s) | "
+                  "numerical error | 3D v (mm/s) | rod vs 3D | verdict |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in c["rows"]:
+            d = r["rod_vs_fem3d"]
+            if not math.isfinite(d):
+                verdict = "3D not run" if c["targeted"] else "trend only"
+            elif not c["targeted"]:
+                verdict = "trend only"
+            else:
+                verdict = "within target" if abs(d) <= TARGET else "OUTSIDE target"
+            lines.append(f"| {r[key]:.4g} | {_mm(r['rod_steady_velocity'])} | "
+                         f"{_mm(r['rod_refined_steady_velocity'])} | "
+                         f"{_pct(r['rod_numerical_error'])} | "
+                         f"{_mm(r['fem3d_steady_velocity'])} | {_pct(d)} | {verdict} |")
+        lines += ["", f"![{c['figure']}]({c['figure']}.png)", ""]
+    if not any(c["fem3d_mesh"] for c in cases):
+        lines += ["3D reference not run in this report (pass `--fem-mesh coarse|medium|fine`;"
+                  " hours per point on 2 cores).", ""]
+    return "\n".join(lines)
+
+
+def plot_case(c: dict, out: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    key = c["key"]
+    x = [r[key] for r in c["rows"]]
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    ax.plot(x, [1e3 * r["rod_steady_velocity"] for r in c["rows"]], "o-", label="rod model")
+    ax.plot(x, [1e3 * r["rod_refined_steady_velocity"] for r in c["rows"]], "x--",
+            label="rod model, refined")
+    v3 = [1e3 * r["fem3d_steady_velocity"] for r in c["rows"]]
+    if any(math.isfinite(v) for v in v3):
+        ax.plot(x, v3, "s", label=f"fem3d ({c['fem3d_mesh']})")
+    ax.set_xlabel(f"{key} ({c['rows'][0]['unit']})")
+    ax.set_ylabel("steady velocity (mm/s)")
+    ax.set_title(f"{c['figure']}: {c['paper']}", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out / f"{c['figure']}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def validate(figures: list[str] | None = None, quick: bool = False,
+             fem_mesh: str | None = None, out: Path = Path("runs/validate"),
+             progress: bool = False) -> Path:
+    """Run the cases (all, or those of ``figures``) and write the report; returns
+    the path of report.md."""
+    from rodmodel.scene import SceneError
+
+    known = {c.figure: c for c in CASES}
+    chosen = figures or list(known)
+    unknown = [f for f in chosen if f not in known]
+    if unknown:
+        raise SceneError(f"validate: unknown figure(s) {unknown}; choose from {list(known)}")
+    if fem_mesh:  # every 3D point is checked before anything runs
+        from fem3d.mesh import PRESETS
+        from fem3d.simulate import check_supported
+        from validation.maps import map_scenes, parse_vary
+
+        if fem_mesh not in PRESETS:
+            raise SceneError(f"validate --fem-mesh: unknown preset {fem_mesh!r}; use one of "
+                             f"{sorted(PRESETS)}")
+        for name in chosen:
+            case = known[name]
+            scene = builtin_scene(case.scene)
+            for s in map_scenes(scene, [parse_vary(scene, case.quick_vary if quick
+                                                   else case.vary)]):
+                check_supported(s)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cases = []
+    for name in chosen:
+        c = run_case(known[name], quick=quick, fem_mesh=fem_mesh, progress=progress)
+        plot_case(c, out)
+        cases.append(c)
+        (out / "report.json").write_text(json.dumps(jsonable(cases), indent=2))  # as it goes
+    path = out / "report.md"
+    path.write_text(markdown(cases, quick))
+    return path
+
+
+def numerical_errors(report_json: Path) -> np.ndarray:
+    """All rod-model numerical errors of a written report (for scripts)."""
+    cases = json.loads(Path(report_json).read_text())
+    return np.array([r["rod_numerical_error"] for c in cases for r in c["rows"]], dtype=float)
