@@ -48,7 +48,9 @@ def _incline_scene(mu, incline_deg=10.0):
         damping=Damping(0.0),
         ground=Ground(incline=math.radians(incline_deg), friction=mu),
         run=Run(duration=0.12, output_interval=0.01, stop_when_steady=False),
-        rod_model=RodModelSettings(n_elements=8, rtol=1e-6, atol=1e-8, slip_speed=0.005))
+        # rtol 1e-5: the undamped 1 GPa rod rings after the contact settles; at 1e-6 the
+        # two incline tests took 92 s and 298 s, at 1e-5 12 s and 2 s (same bounds pass)
+        rod_model=RodModelSettings(n_elements=8, rtol=1e-5, atol=1e-7, slip_speed=0.005))
 
 
 def _downhill_acceleration(res, scene):
