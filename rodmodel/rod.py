@@ -233,6 +233,13 @@ def lagged_eigenstrain(y, p: RodParams):
     return lag[:, 2], jnp.stack([lag[:, 0], lag[:, 1], jnp.zeros(p.n)], axis=-1)
 
 
+def elastic_strains(sig, kap, mean_eps, kstar):
+    """The strains measured from the eigenstrain, (sigma - sigma*, kappa - kappa*): the
+    mean axial eps* acts on the stretch, the element eigen-curvatures (N,3) are averaged
+    to the interior nodes where kappa lives (N-1,3)."""
+    return sig.at[:, 2].add(-mean_eps), kap - 0.5 * (kstar[:-1] + kstar[1:])
+
+
 def internal_loads(x, v, q, w, mean_eps, kstar, p: RodParams):
     """Elastic + viscous nodal forces (N+1,3) lab and element couples (N,3) body."""
     zero = jnp.zeros((p.n, 3))
@@ -242,10 +249,9 @@ def internal_loads(x, v, q, w, mean_eps, kstar, p: RodParams):
     else:
         sig, kap = fn(x, zero)
         dsig, dkap = jnp.zeros_like(sig), jnp.zeros_like(kap)
-    sig_star = jnp.zeros_like(sig).at[:, 2].set(mean_eps)
-    kap_star = 0.5 * (kstar[:-1] + kstar[1:])  # at the interior nodes
-    n_stress = p.S * (sig - sig_star + p.beta * dsig)
-    m_stress = p.B * (kap - kap_star + p.beta * dkap)
+    sig_e, kap_e = elastic_strains(sig, kap, mean_eps, kstar)
+    n_stress = p.S * (sig_e + p.beta * dsig)
+    m_stress = p.B * (kap_e + p.beta * dkap)
     _, vjp = jax.vjp(fn, x, zero)
     gx, gphi = vjp((p.l0 * n_stress, p.l0 * m_stress))
     return -gx, -gphi
@@ -304,8 +310,7 @@ def energies(t, y_s, p: RodParams):
         mean, kstar = lagged_eigenstrain(y, p)
     else:
         mean, kstar = eigenstrain_field(t, rot.to_matrix(q), p)
-    sig = sig.at[:, 2].add(-mean)
-    kap = kap - 0.5 * (kstar[:-1] + kstar[1:])
+    sig, kap = elastic_strains(sig, kap, mean, kstar)
     ela = 0.5 * p.l0 * (jnp.sum(p.S * sig**2) + jnp.sum(p.B * kap**2))
     grav = -jnp.sum(p.node_mass * (x @ p.gravity))
     return kin, ela, grav
@@ -341,9 +346,10 @@ def power_budget(t, y_s, p: RodParams):
         star = lambda tt, phi: eigenstrain_field(  # noqa: E731
             tt, rot.to_matrix(rot.multiply(qn, rot.small_rotation(phi))), p)
         (mean, kstar), (dmean, dkstar) = jax.jvp(star, (t, zero), (jnp.ones_like(t), w))
-    n_el = p.S[2] * (sig[:, 2] - mean)
-    m_el = p.B * (kap - 0.5 * (kstar[:-1] + kstar[1:]))
-    stimulus = -p.l0 * (jnp.sum(n_el * dmean) + jnp.sum(m_el * 0.5 * (dkstar[:-1] + dkstar[1:])))
+    # the elastic stresses against the rate of the eigenstrain, in the same layout
+    sig_e, kap_e = elastic_strains(sig, kap, mean, kstar)
+    rate_sig, rate_kap = elastic_strains(jnp.zeros_like(sig), jnp.zeros_like(kap), dmean, dkstar)
+    stimulus = p.l0 * (jnp.sum(p.S * sig_e * rate_sig) + jnp.sum(p.B * kap_e * rate_kap))
     viscous = p.beta * p.l0 * (jnp.sum(p.S * dsig**2) + jnp.sum(p.B * dkap**2)) \
         if p.has_damping else jnp.zeros(())
     contact = jnp.zeros(())
