@@ -1,15 +1,10 @@
 """Rod-model benchmark: compile time, wall time, throughput (simulated s per wall s).
 
     python -m validation.bench_rod [--repeats 3] [--duration 0.5] [--elements 20 50]
-    python -m validation.bench_rod --steady [--repeats 3]
 
 Runs the light-angle scene (60 deg) at the paper's mass-scaled density (1.1e6 kg/m^3)
 and at the real density (1.1e3 kg/m^3). Each case compiles once (reported), then is run
 `repeats` times; the median wall time is reported. Timings are of this machine only.
-
---steady: the light-angle scene as a user runs it (default settings, stops once the
-velocity is steady): wall time to the steady velocity, and that velocity against a
-refined run (twice the elements, rtol / 10, half the friction regularisation).
 """
 
 from __future__ import annotations
@@ -40,20 +35,6 @@ def bench(scene, repeats: int) -> dict:
             "status": first.status}
 
 
-def steady(repeats: int) -> None:
-    base = builtin_scene("light-angle")
-    b = bench(base, repeats)
-    m = base.rod_model
-    refined = with_updates(base, {"rod_model.n_elements": 2 * m.n_elements,
-                                  "rod_model.rtol": m.rtol / 10,
-                                  "rod_model.slip_speed": m.slip_speed / 2})
-    v_ref = 1e3 * simulate(refined).measures["steady_velocity"]
-    print(f"light-angle, default settings: steady after {b['simulated_s']:.3g} s simulated, "
-          f"{b['wall_s']:.2f} s wall (median of {repeats}) + {b['compile_s']:.1f} s compile, "
-          f"{b['steps']} steps; steady velocity {b['steady_velocity_mm_s']:.4f} mm/s against "
-          f"{v_ref:.4f} mm/s refined ({b['steady_velocity_mm_s'] / v_ref - 1:+.2%})")
-
-
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -63,11 +44,7 @@ def main(argv=None) -> None:
     ap.add_argument("--integrators", nargs="+", default=["kvaerno3"])
     ap.add_argument("--newton", nargs="+", default=["newton"],
                     help="root finders of the implicit stages (chord, newton, verychord)")
-    ap.add_argument("--steady", action="store_true",
-                    help="time to the steady velocity at default settings, and its error")
     args = ap.parse_args(argv)
-    if args.steady:
-        return steady(args.repeats)
     base = builtin_scene("light-angle")
     print("| elements | density kg/m^3 | integrator | root finder | compile s | "
           "wall s (median) | sim s / wall s | steps (rejected) | steady v mm/s |")

@@ -20,8 +20,6 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from rodmodel.output import jsonable
 from rodmodel.scene import builtin_scene, with_updates
 
@@ -207,8 +205,3 @@ def validate(figures: list[str] | None = None, quick: bool = False,
     path.write_text(markdown(cases, quick))
     return path
 
-
-def numerical_errors(report_json: Path) -> np.ndarray:
-    """All rod-model numerical errors of a written report (for scripts)."""
-    cases = json.loads(Path(report_json).read_text())
-    return np.array([r["rod_numerical_error"] for c in cases for r in c["rows"]], dtype=float)
