@@ -1,5 +1,5 @@
-"""Time integration of the rod: diffrax implicit Runge–Kutta with a block-tridiagonal
-Newton solve.
+"""Time integration of the rod: implicit diffrax solvers with a block-tridiagonal
+linear algebra.
 
 Why implicit: Kelvin–Voigt damping makes the rod's equations diffusive (axial
 D = beta E / rho), and the stretch/shear and contact-penalty modes are far faster than
@@ -7,81 +7,111 @@ the rolling. An explicit step is limited to ~1e-8 s for the paper's rod (FINDING
 an L-stable implicit step is limited only by accuracy.
 
 Why block tridiagonal: every state row (node i, element i) couples only to its
-neighbours, so the Newton matrix I - h gamma J is block tridiagonal with (W x W) blocks.
-`BlockTridiagonal` builds it from 3 W Jacobian-vector products (colouring rows mod 3)
-instead of a dense Jacobian, and solves it by block LU in O(N W^3). It plugs into
-diffrax's implicit solvers (through optimistix's Newton) as a lineax solver, so step control, dense output and
-event handling stay diffrax's.
+neighbours, so the Jacobian is block tridiagonal with (W x W) blocks: 3 W
+Jacobian-vector products (block rows coloured mod 3) give all of it
+(`tridiagonal_seeds`, `tridiagonal_blocks`), and block LU solves with it in O(N W^3)
+(`block_lu`, `block_lu_solve`).
 
-Default: Kvaerno3 (ESDIRK 3(2), L-stable) with Newton iterations and a PI step-size
-controller; Kvaerno5 and implicit Euler are there to check the default against.
+Default: `RosenbrockW` (ROS34PW2: Rosenbrock–W 3(2), L-stable, stiffly accurate, a
+diffrax solver of our own: one Jacobian per step, no Newton iteration) with diffrax's
+PI step-size controller. Kvaerno3 (ESDIRK 3(2), L-stable) with Newton iterations on
+`BlockTridiagonal` (a lineax solver) is faster at the real density; Kvaerno5 and
+implicit Euler are there to check the defaults against. Step control, dense output and
+event handling stay diffrax's for all of them.
 """
 
 from __future__ import annotations
 
 import functools
-from typing import Any
+from typing import Any, ClassVar
 
 import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import lineax as lx
+import numpy as np
 import optimistix as optx
 
 
+def tridiagonal_seeds(n_blocks: int, width: int):
+    """(3 W, n_blocks, width) tangents whose Jacobian products give every block of a
+    block-tridiagonal Jacobian: block rows coloured mod 3, one seed per (colour,
+    component)."""
+    nb, b = n_blocks, width
+    colour = jnp.arange(nb) % 3
+    # seeds[c, k]: unit vector in component k of every block row of colour c
+    seeds = (colour[None, None, :, None] == jnp.arange(3)[:, None, None, None]) & (
+        jnp.arange(b)[None, :, None, None] == jnp.arange(b)[None, None, None, :])
+    return seeds.astype(jnp.float64).reshape(3 * b, nb, b)
+
+
+def tridiagonal_blocks(products, n_blocks: int, width: int):
+    """The block diagonals D, L, U (each (n_blocks, width, width): d out_i / d in_i,
+    in_{i-1}, in_{i+1}, zero beyond the ends) from the Jacobian's products with
+    `tridiagonal_seeds`, products (3 W, n_blocks, width)."""
+    nb, b = n_blocks, width
+    rows = jnp.arange(nb)
+    out = products.reshape(3, b, nb, b)  # [c, k, i, r]
+
+    def block(i, j):  # d out_i / d in_j, shape (r, k)
+        jj = jnp.clip(j, 0, nb - 1)
+        return jnp.where((j >= 0) & (j < nb), out[jj % 3, :, i, :].T, 0.0)
+
+    D = jax.vmap(lambda i: block(i, i))(rows)
+    L = jax.vmap(lambda i: block(i, i - 1))(rows)
+    U = jax.vmap(lambda i: block(i, i + 1))(rows)
+    return D, L, U
+
+
+def block_lu(D, L, U):
+    """Block LU (Thomas) factors of the block-tridiagonal matrix (D, L, U), each
+    (n_blocks, width, width). No pivoting across blocks (the Newton matrices here are
+    dominated by their diagonal blocks); LU with pivoting inside."""
+
+    def factor(prev_G, xs):
+        Di, Li, Ui = xs
+        inv = jnp.linalg.inv(Di - Li @ prev_G)
+        return inv @ Ui, (inv, inv @ Ui)
+
+    _, (inv, G) = jax.lax.scan(factor, jnp.zeros(D.shape[1:]), (D, L, U))
+    return inv, G, L
+
+
+def block_lu_solve(factors, rhs):
+    """Solve with the factors of `block_lu`; rhs and result (n_blocks, width)."""
+    inv, G, L = factors
+
+    def forward(z_prev, xs):
+        inv_i, L_i, b_i = xs
+        z = inv_i @ (b_i - L_i @ z_prev)
+        return z, z
+
+    _, z = jax.lax.scan(forward, jnp.zeros(rhs.shape[1:]), (inv, L, rhs))
+
+    def backward(x_next, xs):
+        z_i, G_i = xs
+        x = z_i - G_i @ x_next
+        return x, x
+
+    _, x = jax.lax.scan(backward, jnp.zeros(rhs.shape[1:]), (z, G), reverse=True)
+    return x
+
+
 class BlockTridiagonal(lx.AbstractLinearSolver):
-    """Block LU (Thomas) for operators acting on (n_blocks, width) arrays whose block
-    row i depends only on block rows i-1, i, i+1. No pivoting across blocks (the Newton
-    matrices here are dominated by their diagonal blocks); LU with pivoting inside."""
+    """lineax solver for operators acting on (n_blocks, width) arrays whose block row i
+    depends only on block rows i-1, i, i+1: `tridiagonal_blocks` + `block_lu`."""
 
     n_blocks: int = eqx.field(static=True)
     width: int = eqx.field(static=True)
 
     def init(self, operator, options):
-        nb, b = self.n_blocks, self.width
-        rows = jnp.arange(nb)
-        colour = rows % 3
-        # seeds[c, k]: unit vector in component k of every block row of colour c
-        seeds = (colour[None, None, :, None] == jnp.arange(3)[:, None, None, None]) & (
-            jnp.arange(b)[None, :, None, None] == jnp.arange(b)[None, None, None, :])
-        seeds = seeds.astype(jnp.float64).reshape(3 * b, nb, b)
-        out = jax.vmap(operator.mv)(seeds).reshape(3, b, nb, b)  # [c, k, i, r]
-
-        def block(i, j):  # d out_i / d in_j, shape (r, k)
-            jj = jnp.clip(j, 0, nb - 1)
-            return jnp.where((j >= 0) & (j < nb), out[jj % 3, :, i, :].T, 0.0)
-
-        D = jax.vmap(lambda i: block(i, i))(rows)
-        L = jax.vmap(lambda i: block(i, i - 1))(rows)
-        U = jax.vmap(lambda i: block(i, i + 1))(rows)
-
-        def factor(prev_G, xs):
-            Di, Li, Ui = xs
-            Dp = Di - Li @ prev_G
-            inv = jnp.linalg.inv(Dp)
-            return inv @ Ui, (inv, inv @ Ui)
-
-        _, (inv, G) = jax.lax.scan(factor, jnp.zeros((b, b)), (D, L, U))
-        return inv, G, L
+        nb, w = self.n_blocks, self.width
+        products = jax.vmap(operator.mv)(tridiagonal_seeds(nb, w))
+        return block_lu(*tridiagonal_blocks(products, nb, w))
 
     def compute(self, state, vector, options):
-        inv, G, L = state
-
-        def forward(z_prev, xs):
-            inv_i, L_i, b_i = xs
-            z = inv_i @ (b_i - L_i @ z_prev)
-            return z, z
-
-        _, z = jax.lax.scan(forward, jnp.zeros(self.width), (inv, L, vector))
-
-        def backward(x_next, xs):
-            z_i, G_i = xs
-            x = z_i - G_i @ x_next
-            return x, x
-
-        _, x = jax.lax.scan(backward, jnp.zeros(self.width), (z, G), reverse=True)
-        return x, lx.RESULTS.successful, {}
+        return block_lu_solve(state, vector), lx.RESULTS.successful, {}
 
     def transpose(self, state, options):
         raise NotImplementedError("BlockTridiagonal does not support transposed solves")
@@ -93,11 +123,122 @@ class BlockTridiagonal(lx.AbstractLinearSolver):
         return True
 
 
+def _transformed_tableau(alpha, gamma, b, b_hat):
+    """Rosenbrock tableau (alpha, Gamma lower triangular with constant diagonal, b,
+    b_hat) in the variables u_i = sum_j Gamma_ij k_j (Hairer & Wanner IV.7), which need
+    no Jacobian products: returns A = alpha Gamma^-1, C = -(Gamma^-1 strictly lower),
+    m = b Gamma^-1, m_hat, the stage times alpha_i = sum_j alpha_ij and the f_t weights
+    gamma_i = sum_j Gamma_ij."""
+    alpha, gamma = np.asarray(alpha), np.asarray(gamma)
+    gi = np.linalg.inv(gamma)
+    return dict(A=alpha @ gi, C=-np.tril(gi, -1), m=np.asarray(b) @ gi,
+                m_hat=np.asarray(b_hat) @ gi, c=alpha.sum(1), g=gamma.sum(1),
+                gamma=float(gamma[0, 0]))
+
+
+# ROS34PW2 (Rang & Angermann, BIT 45, 2005): 4 stages, order 3 with an embedded order 2,
+# L-stable and stiffly accurate, and a W-method: its order holds for any approximation
+# of the Jacobian, so a Jacobian may be reused across steps.
+_G = 0.435866521508459
+ROS34PW2 = _transformed_tableau(
+    alpha=[[0, 0, 0, 0],
+           [0.87173304301691801, 0, 0, 0],
+           [0.84457060015369423, -0.11299064236484185, 0, 0],
+           [0, 0, 1, 0]],
+    gamma=[[_G, 0, 0, 0],
+           [-0.87173304301691801, _G, 0, 0],
+           [-0.90338057013044082, 0.054180672388095326, _G, 0],
+           [0.24212380706095346, -1.2232505839045147, 0.54526025533510214, _G]],
+    b=[0.24212380706095346, -1.2232505839045147, 1.5452602553351020, _G],
+    b_hat=[0.37810903145819369, -0.096042292212423178, 0.5, 0.2179332607542295])
+
+
+class RosenbrockW(diffrax.AbstractAdaptiveSolver):
+    """Linearly implicit Rosenbrock–W method ROS34PW2 for states (n_blocks, width) with
+    a block-tridiagonal Jacobian.
+
+    Why: an ESDIRK step (Kvaerno3) solves 3 nonlinear stages by Newton, each iteration
+    with a fresh Jacobian (3 W JVPs, ~95% of the cost); a Rosenbrock step builds one
+    Jacobian and one factorisation and does 4 linear solves. It has no Newton iteration
+    to absorb nonlinearity, though: on the real-density rod (stiffness ratio ~1e7 per
+    step) its steps shrink ~10x (measurements in `make_solver`).
+
+    Dense output: cubic Hermite from f at both ends of the step."""
+
+    n_blocks: int = eqx.field(static=True)
+    width: int = eqx.field(static=True)
+
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar = diffrax.ThirdOrderHermitePolynomialInterpolation
+
+    def order(self, terms):
+        return 3
+
+    def init(self, terms, t0, t1, y0, args):
+        return None
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        tab = ROS34PW2
+        h = t1 - t0
+        nb, w = self.n_blocks, self.width
+        f = lambda t, y: terms.vf(t, y, args)  # noqa: E731
+
+        # f, its Jacobian blocks and f_t at (t0, y0) from one batch of forward products
+        # (the last tangent is along t)
+        seeds_y = jnp.concatenate([tridiagonal_seeds(nb, w), jnp.zeros((1, nb, w))])
+        seeds_t = jnp.zeros(len(seeds_y)).at[-1].set(1.0)
+        f0, products = jax.vmap(lambda sy, st: jax.jvp(f, (t0, y0), (st, sy)),
+                                out_axes=(None, 0))(seeds_y, seeds_t)
+        D, L, U = tridiagonal_blocks(products[:-1], nb, w)
+        f_t = products[-1]
+        lu = block_lu(jnp.eye(w) / (h * tab["gamma"]) - D, -L, -U)
+
+        # stages 2..4, then f at the step's end (row 4: the solution weights m)
+        A = jnp.asarray(np.vstack([tab["A"], tab["m"]]))
+        C = jnp.asarray(np.vstack([tab["C"], np.zeros(4)]))
+        c = jnp.asarray(np.append(tab["c"], 1.0))
+        g = jnp.asarray(np.append(tab["g"], 0.0))
+        u0 = block_lu_solve(lu, f0 + tab["g"][0] * h * f_t)
+        u = jnp.zeros((5, nb, w)).at[0].set(u0)
+
+        def stage(i, carry):
+            u, _ = carry
+            Fi = f(t0 + c[i] * h, y0 + jnp.tensordot(A[i], u[:4], 1))
+            rhs = Fi + jnp.tensordot(C[i], u[:4], 1) / h + g[i] * h * f_t
+            return u.at[i].set(block_lu_solve(lu, rhs)), Fi
+
+        u, f1 = jax.lax.fori_loop(1, 5, stage, (u, f0))
+        u = u[:4]
+        y1 = y0 + jnp.tensordot(jnp.asarray(tab["m"]), u, 1)
+        y_error = jnp.tensordot(jnp.asarray(tab["m"] - tab["m_hat"]), u, 1)
+        # filter the estimate through (I - h gamma J)^-1 (as RADAU5 does, Hairer & Wanner
+        # IV.8): the embedded difference overstates the error of the stiff, strongly
+        # damped components (stretch, shear, contact) that the step itself damps
+        y_error = block_lu_solve(lu, y_error) / (h * tab["gamma"])
+        ok = jnp.all(jnp.isfinite(y1)) & jnp.all(jnp.isfinite(f1))
+        # a non-finite stage rejects the step (the controller then shrinks it)
+        y_error = jnp.where(ok, y_error, jnp.inf)
+        dense_info = dict(y0=y0, y1=y1, k0=h * f0, k1=h * f1)
+        return y1, y_error, dense_info, None, diffrax.RESULTS.successful
+
+
 def make_solver(name: str, n_blocks: int, width: int, newton: str = "newton"):
-    """The diffrax solver for `name`, its stages solved by `newton` ('chord', 'newton',
-    'verychord') with the block-tridiagonal linear solve."""
+    """The diffrax solver for `name`: 'ros34pw2' (linearly implicit), or an ESDIRK
+    ('kvaerno3', 'kvaerno5', 'implicit_euler') whose stages are solved by `newton`
+    ('chord', 'newton', 'verychord') with the block-tridiagonal linear solve."""
     linsolve = BlockTridiagonal(n_blocks, width)
-    # Full Newton (a fresh Jacobian per iteration) is the default: robust everywhere.
+    # ROS34PW2 is the default. Measured (light-angle, 1 s from rest, median of 3, idle
+    # 2-core machine, `python -m validation.bench_rod`): mass-scaled density 1.1e6, 30
+    # elements 1.88 s against Kvaerno3's 8.59 s, 50 elements 2.97 s against 13.51 s, the
+    # same velocity to 4 digits; at the real density 1.1e3 (stiffness ~1000x higher) its
+    # steps shrink ~9x (no Newton iteration absorbs the nonlinearity: a single 3 ms step
+    # from a rolling state is off by 5e7 tolerances, Kvaerno3's by 3e-4) and it is ~1.3x
+    # slower than Kvaerno3 (12.9 s against 9.7 s, 30 elements).
+    # For the ESDIRK solvers, full Newton (a fresh Jacobian per iteration) is the default
+    # root finder: robust everywhere.
     # Building the Jacobian (3W JVPs) is ~95% of an iteration, so reusing it pays where
     # Newton converges in few iterations anyway. Measured on the light-angle scene, 50
     # elements, 2 cores (same steps, velocity identical): 0.5 s at rho = 1.1e6: Newton
@@ -117,6 +258,8 @@ def make_solver(name: str, n_blocks: int, width: int, newton: str = "newton"):
             linear_solver=linsolve, kappa=0.3)
     else:
         raise ValueError(f"rod_model.newton: unknown root finder {newton!r}")
+    if name == "ros34pw2":
+        return RosenbrockW(n_blocks, width)
     if name == "kvaerno3":
         return diffrax.Kvaerno3(root_finder=root)
     if name == "kvaerno5":
@@ -124,6 +267,9 @@ def make_solver(name: str, n_blocks: int, width: int, newton: str = "newton"):
     if name == "implicit_euler":
         return diffrax.ImplicitEuler(root_finder=root)
     raise ValueError(f"rod_model.integrator: unknown integrator {name!r}")
+
+
+DT_MIN = 1e-9  # smallest step, in units of the scene's reference time
 
 
 @functools.lru_cache(maxsize=32)
@@ -141,9 +287,12 @@ def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: f
     def chunk(t0, dt_out, y0, dt0, params, jump_ts):
         # a PI controller with moderate growth: the pure I controller's aggressive
         # growth rejected about half of the steps here
+        # dtmin (scaled time, i.e. 1e-9 t_ref; real steps are > 1e-4 t_ref): a vector
+        # field that turned non-finite makes every step fail, and the controller would
+        # otherwise shrink the step ~100,000 times before giving up
         controller = diffrax.PIDController(
             rtol=rtol, atol=atol, pcoeff=0.3, icoeff=0.4, factormax=3.0,
-            jump_ts=jump_ts if n_jumps else None)
+            dtmin=DT_MIN, force_dtmin=False, jump_ts=jump_ts if n_jumps else None)
         ts = t0 + dt_out * jnp.arange(1, n_out + 1)
         sol = diffrax.diffeqsolve(
             term, solver, t0, ts[-1], dt0, y0, args=params,
@@ -158,4 +307,5 @@ def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: f
 def describe_failure(ok: Any, finite: bool) -> str:
     if not finite:
         return "the state became NaN/inf (numerical blow-up)"
-    return "the step-size controller failed (too many steps or a step too small)"
+    return ("the step-size controller failed: too many steps, or a step below "
+            f"{DT_MIN:g} of the reference time (a vector field that is not finite there)")

@@ -62,7 +62,12 @@ def rolling_measures(t: np.ndarray, centreline: np.ndarray, scene: Scene,
     Returns SI values (m/s, rad, m) in a flat dict.
     """
     window = scene.run.steady_window if window is None else window
-    cm = centreline.mean(axis=1)
+    # trapezoid weights: for equally spaced points from end to end (the rod model's nodes,
+    # fem3d's node layers) this is the mass centre, so a shape change alone (a frictionless
+    # rod bending) does not move it; the plain mean of the points would
+    w = np.ones(centreline.shape[1])
+    w[[0, -1]] = 0.5
+    cm = np.einsum("m,nmi->ni", w / w.sum(), centreline)
     g = ground_coordinates(cm, scene)
     disp = g[-1] - g[0]
     duration = float(t[-1] - t[0])

@@ -170,10 +170,14 @@ class RodModelSettings:
     """Numerical settings of the reduced-order rod model (not physics)."""
 
     n_elements: int = field(default=30, metadata=dict(doc="rod elements along the length"))
-    integrator: str = field(default="kvaerno3", metadata=dict(
-        doc="'kvaerno3' (default), 'kvaerno5', 'implicit_euler' (diffrax, implicit)"))
+    integrator: str = field(default="ros34pw2", metadata=dict(
+        doc="'ros34pw2' (default: Rosenbrock-W, one Jacobian per step; ~2.5x faster on "
+            "the paper's mass-scaled rods), 'kvaerno3' (ESDIRK with Newton: faster at "
+            "real density, where the stiffness is ~1000x higher), 'kvaerno5', "
+            "'implicit_euler'"))
     newton: str = field(default="newton", metadata=dict(
-        doc="implicit stages' root finder: 'newton' (a Jacobian per iteration, default), "
+        doc="root finder of the ESDIRK integrators' implicit stages (not used by "
+            "ros34pw2): 'newton' (a Jacobian per iteration, default), "
             "'chord' (one per stage: ~25% faster on damped rolling, far slower on "
             "undamped or tight-tolerance runs), 'verychord' (one per step: fastest on "
             "smooth runs, far slower through stiff transients)"))
@@ -230,7 +234,7 @@ class Scene:
 
 _LIST_SECTIONS = {"stimulus": Source, "push": Push}
 _KINDS = ("light", "heat")
-_INTEGRATORS = ("kvaerno3", "kvaerno5", "implicit_euler")
+_INTEGRATORS = ("kvaerno3", "kvaerno5", "implicit_euler", "ros34pw2")
 _ROOT_FINDERS = ("chord", "newton", "verychord")
 
 

@@ -9,7 +9,8 @@ import pytest
 
 from rodmodel import rod
 from rodmodel import rotations as rot
-from rodmodel.scene import (Damping, Ground, Rod, RodModelSettings, Run, Scene, Source)
+from rodmodel.scene import (Damping, Ground, Rod, RodModelSettings, Run, Scene, Source,
+                            builtin_scene, with_updates)
 from rodmodel.simulation import simulate
 from rodmodel.stimulus import section_factors
 
@@ -77,6 +78,43 @@ def test_slides_when_friction_is_far_too_small():
     a = _downhill_acceleration(res, scene)
     al = scene.ground.incline
     assert a == pytest.approx(9.81 * (math.sin(al) - 0.01 * math.cos(al)), rel=0.02)
+
+
+def test_a_blow_up_stops_the_run_and_keeps_the_good_part(monkeypatch):
+    """A vector field that turns non-finite at 0.105 s (standing in for a numerical
+    blow-up): the run stops there with a clear error instead of writing a result, the
+    trajectory before it is kept and finite, and it stops within a few hundred steps
+    (the smallest-step floor) instead of shrinking the step 100,000 times."""
+    from rodmodel.simulation import SimulationError
+
+    field = rod.vector_field
+
+    def breaks(t_s, y_s, p):
+        return jnp.where(t_s * p.t_scale > 0.105, jnp.nan, field(t_s, y_s, p))
+
+    monkeypatch.setattr(rod, "vector_field", breaks)
+    scene = with_updates(builtin_scene("light-angle"), {
+        "rod_model.n_elements": 4, "run.duration": "0.3 s", "run.stop_when_steady": False})
+    with pytest.raises(SimulationError, match="stopped at t = 0.1") as info:
+        simulate(scene)
+    res = info.value.result
+    assert res.status == "failed" and "NaN" in res.message
+    assert 0.09 <= res.t[-1] <= 0.105
+    assert np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.q))
+    assert res.steps < 2000
+
+
+def test_frictionless_rod_keeps_its_mass_centre_while_it_bends():
+    """No horizontal force on a frictionless flat ground: horizontal momentum stays zero,
+    so the mass centre (what the summary's velocities measure) does not move while the
+    light bends the rod; with friction the same rod rolls."""
+    base = with_updates(builtin_scene("light-angle"), {
+        "rod_model.n_elements": 8, "run.duration": "0.2 s", "run.stop_when_steady": False})
+    slip = simulate(with_updates(base, {"ground.friction": 0.0}))
+    roll = simulate(base)
+    assert np.max(np.abs(slip.x[-1] - slip.x[0])) > base.rod.radius  # it does bend
+    assert roll.measures["mean_velocity"] > 1e-3  # m/s
+    assert slip.measures["mean_velocity"] < 1e-6 * roll.measures["mean_velocity"]
 
 
 def test_energy_is_conserved_without_damping_friction_or_stimulus():

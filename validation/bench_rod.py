@@ -1,6 +1,7 @@
 """Rod-model benchmark: compile time, wall time, throughput (simulated s per wall s).
 
     python -m validation.bench_rod [--repeats 3] [--duration 0.5] [--elements 20 50]
+        [--integrators ros34pw2 kvaerno3] [--newton newton chord]
 
 Runs the light-angle scene (60 deg) at the paper's mass-scaled density (1.1e6 kg/m^3)
 and at the real density (1.1e3 kg/m^3). Each case compiles once (reported), then is run
@@ -41,7 +42,7 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--duration", default="0.5 s")
     ap.add_argument("--elements", type=int, nargs="+", default=[20, 50])
-    ap.add_argument("--integrators", nargs="+", default=["kvaerno3"])
+    ap.add_argument("--integrators", nargs="+", default=["ros34pw2", "kvaerno3"])
     ap.add_argument("--newton", nargs="+", default=["newton"],
                     help="root finders of the implicit stages (chord, newton, verychord)")
     args = ap.parse_args(argv)
@@ -51,14 +52,18 @@ def main(argv=None) -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     for n in args.elements:
         for rho in ("1.1e6 kg/m^3", "1.1e3 kg/m^3"):
-            for integ, newton in ((i, r) for i in args.integrators for r in args.newton):
+            # ros34pw2 has no root finder: one row for it
+            for integ, newton in dict.fromkeys(
+                    (i, r if i != "ros34pw2" else "newton") for i in args.integrators
+                    for r in args.newton):
                 s = with_updates(base, {"rod_model.n_elements": n, "rod.density": rho,
                                         "rod_model.integrator": integ,
                                         "rod_model.newton": newton,
                                         "run.duration": args.duration,
                                         "run.stop_when_steady": False})
                 b = bench(s, args.repeats)
-                print(f"| {n} | {rho.split()[0]} | {integ} | {newton} | {b['compile_s']:.1f} | "
+                finder = "—" if integ == "ros34pw2" else newton
+                print(f"| {n} | {rho.split()[0]} | {integ} | {finder} | {b['compile_s']:.1f} | "
                       f"{b['wall_s']:.2f} | {b['throughput']:.3f} | {b['steps']} "
                       f"({b['rejected']}) | {b['steady_velocity_mm_s']:.3f} |", flush=True)
 

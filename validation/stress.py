@@ -1,0 +1,188 @@
+"""Stability stress tests of the rod model: sweeps far from the paper's rod.
+
+    python -m validation.stress [--sweeps stiffness density ...] [--elements 16]
+        [--duration "0.5 s"] [--out DIR]
+
+Each sweep varies one field of the light-angle scene (60 deg) over a wide range
+(Young's modulus 1 MPa-1 GPa, density 1e3-1e6 kg/m^3, slenderness L/D 10-250,
+eigenstrain amplitude up to 0.3, friction 0-1, step-size tolerance 1e-2-1e-5) and runs
+every point twice: at the sweep's settings and refined (twice the elements, rtol / 10).
+A point is
+
+- ``ok`` when both runs complete and their mean velocities agree within 5% (or within
+  0.1% of the scene's speed scale R / t_ref, when the rod hardly moves);
+- ``failed`` when a run stopped with an error (blow-up, step-size collapse, runaway
+  energy): the error message is recorded, and the kept trajectory must be finite;
+- ``unconverged`` when both complete but disagree: the result at those settings is not
+  to be trusted, which this table says instead of the result saying nothing.
+
+Writes ``stress.csv``, ``stress.md`` and ``stress.png`` (mean velocity against the swept
+value, failures marked) to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rodmodel.scene import builtin_scene, with_updates
+
+AGREE = 0.05  # base against refined mean velocity
+FLOOR = 1e-3  # of the speed scale R / t_ref: absolute agreement, for rods that hardly move
+
+
+@dataclass(frozen=True)
+class Sweep:
+    name: str
+    key: str
+    values: tuple  # scene values, with units where the field has them
+    numeric: tuple  # the same, as numbers for the plot axis
+    unit: str
+
+
+def _slenderness(diameter_mm: float, ratios=(10, 30, 100, 250)) -> Sweep:
+    return Sweep("slenderness", "rod.length", tuple(f"{r * diameter_mm:g} mm" for r in ratios),
+                 ratios, "L/D")
+
+
+SWEEPS = {
+    "stiffness": Sweep("stiffness", "rod.youngs_modulus",
+                       ("1 MPa", "10 MPa", "100 MPa", "1 GPa"), (1e6, 1e7, 1e8, 1e9), "Pa"),
+    "density": Sweep("density", "rod.density", ("1e3 kg/m^3", "1e4 kg/m^3", "1e5 kg/m^3",
+                                                "1e6 kg/m^3"), (1e3, 1e4, 1e5, 1e6), "kg/m^3"),
+    "slenderness": _slenderness(0.58),
+    "amplitude": Sweep("amplitude", "light.amplitude", (-0.01, -0.05, -0.1, -0.19, -0.3),
+                       (0.01, 0.05, 0.1, 0.19, 0.3), "|eps*|"),
+    "friction": Sweep("friction", "ground.friction", (0.0, 0.1, 0.5, 1.0),
+                      (0.0, 0.1, 0.5, 1.0), "mu"),
+    "tolerance": Sweep("tolerance", "rod_model.rtol", (1e-2, 1e-3, 1e-4, 1e-5),
+                       (1e-2, 1e-3, 1e-4, 1e-5), "rtol"),
+}
+
+FIELDS = ("sweep", "value", "status", "velocity_mm_s", "refined_velocity_mm_s",
+          "difference", "wall_s", "message")
+
+
+def classify(base, fine, speed_scale: float) -> tuple[str, float, str]:
+    """(status, relative difference, message) of a point from its two runs
+    (RodResults, or anything with .status, .message, .measures, .x)."""
+    for r, label in ((base, "run"), (fine, "refined run")):
+        if r.status == "failed":
+            if not np.all(np.isfinite(r.x)):
+                return "BROKEN", float("nan"), f"{label} kept non-finite states: {r.message}"
+            return "failed", float("nan"), f"{label}: {r.message}"
+    vb, vf = base.measures["mean_velocity"], fine.measures["mean_velocity"]
+    diff = abs(vb - vf) / max(abs(vf), FLOOR * speed_scale / AGREE)
+    if diff <= AGREE:
+        return "ok", diff, ""
+    return "unconverged", diff, (f"settings and refined differ by {100 * diff:.1f}% "
+                                 f"({1e3 * vb:.4g} vs {1e3 * vf:.4g} mm/s)")
+
+
+def run_sweep(scene, sweep: Sweep, log=print) -> list[dict]:
+    from rodmodel.rod import reference_time
+    from rodmodel.simulation import SimulationError, simulate
+
+    from .report import refined
+
+    rows = []
+    for value, num in zip(sweep.values, sweep.numeric):
+        s = with_updates(scene, {sweep.key: value})
+        t0 = time.perf_counter()
+        runs = []
+        for sc in (s, with_updates(refined(s), {"rod_model.slip_speed":
+                                                s.rod_model.slip_speed})):
+            try:
+                runs.append(simulate(sc, progress=False))
+            except SimulationError as err:  # keeps the good part in err.result
+                runs.append(err.result)
+        wall = time.perf_counter() - t0
+        status, diff, msg = classify(*runs, s.rod.radius / reference_time(s))
+        row = dict(sweep=sweep.name, value=num, status=status,
+                   velocity_mm_s=1e3 * runs[0].measures.get("mean_velocity", float("nan")),
+                   refined_velocity_mm_s=1e3 * runs[1].measures.get("mean_velocity",
+                                                                   float("nan")),
+                   difference=diff, wall_s=wall, message=msg)
+        rows.append(row)
+        log(f"{sweep.name:12s} {value!s:>12}: {status:11s} {row['velocity_mm_s']:.4g} / "
+            f"{row['refined_velocity_mm_s']:.4g} mm/s  {wall:.1f} s  {msg}")
+    return rows
+
+
+def write(rows: list[dict], out: Path, settings: str) -> list[Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "stress.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    lines = [f"Rod model stress sweeps ({settings}; refined: 2x elements, rtol / 10).", "",
+             "| sweep | value | status | mean v mm/s | refined mm/s | difference | wall s | "
+             "message |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        d = "" if np.isnan(r["difference"]) else f"{100 * r['difference']:.2f}%"
+        lines.append(f"| {r['sweep']} | {r['value']:g} | {r['status']} | "
+                     f"{r['velocity_mm_s']:.4g} | {r['refined_velocity_mm_s']:.4g} | {d} | "
+                     f"{r['wall_s']:.1f} | {r['message']} |")
+    (out / "stress.md").write_text("\n".join(lines) + "\n")
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(dict.fromkeys(r["sweep"] for r in rows))
+    fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 3.0), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        sel = [r for r in rows if r["sweep"] == name]
+        x = np.array([r["value"] for r in sel], float)
+        ok = np.array([r["status"] == "ok" for r in sel])
+        v = np.array([r["velocity_mm_s"] for r in sel], float)
+        ax.plot(x[ok], v[ok], "o-", label="ok")
+        bad = ~ok
+        ax.plot(x[bad], np.where(np.isfinite(v[bad]), v[bad], 0.0), "rx", ms=9,
+                label="failed / unconverged")
+        if np.all(x > 0) and x.max() / x.min() > 50:
+            ax.set_xscale("log")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel(SWEEPS[name].unit if name in SWEEPS else "value", fontsize=8)
+    axes[0][0].set_ylabel("mean velocity (mm/s)")
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "stress.png", dpi=130)
+    plt.close(fig)
+    return [out / "stress.csv", out / "stress.md", out / "stress.png"]
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sweeps", nargs="+", default=list(SWEEPS), metavar="NAME",
+                    help=f"any of {', '.join(SWEEPS)}")
+    ap.add_argument("--elements", type=int, default=16)
+    ap.add_argument("--duration", default="0.5 s")
+    ap.add_argument("--out", type=Path, default=Path("stress"))
+    args = ap.parse_args(argv)
+    unknown = [s for s in args.sweeps if s not in SWEEPS]
+    if unknown:
+        ap.error(f"--sweeps: unknown {unknown}; choose from {list(SWEEPS)}")
+    if args.elements < 2:
+        ap.error("--elements: at least 2")
+    scene = with_updates(builtin_scene("light-angle"), {
+        "rod_model.n_elements": args.elements, "run.duration": args.duration,
+        "run.stop_when_steady": False})
+    for name in args.sweeps:  # every point validates before any compute
+        for value in SWEEPS[name].values:
+            with_updates(scene, {SWEEPS[name].key: value})
+    rows = [row for name in args.sweeps for row in run_sweep(scene, SWEEPS[name])]
+    for p in write(rows, args.out, f"light-angle 60 deg, {args.elements} elements, "
+                                    f"{args.duration} from rest"):
+        print(p)
+
+
+if __name__ == "__main__":
+    main()
