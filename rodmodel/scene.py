@@ -171,7 +171,7 @@ class RodModelSettings:
 
     n_elements: int = field(default=30, metadata=dict(doc="rod elements along the length"))
     integrator: str = field(default="ros34pw2", metadata=dict(
-        doc="'ros34pw2' (default: Rosenbrock-W, one Jacobian per step; ~2.5x faster on "
+        doc="'ros34pw2' (default: Rosenbrock-W, one Jacobian per step; ~4.5x faster on "
             "the paper's mass-scaled rods), 'kvaerno3' (ESDIRK with Newton: faster at "
             "real density, where the stiffness is ~1000x higher), 'kvaerno5', "
             "'implicit_euler'"))

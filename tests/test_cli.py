@@ -90,4 +90,5 @@ def test_validate_writes_the_report(capsys, tmp_path):
     rows = cases[0]["rows"]
     assert [r["light.angle"] for r in rows] == [45.0, 60.0]
     assert all(r["rod_steady_velocity"] > 0 for r in rows)  # toward the light
+    assert all(r["rod_status"] in ("completed", "steady", "failed") for r in rows)
     assert (out / "fig11.png").stat().st_size > 0

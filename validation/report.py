@@ -90,7 +90,7 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             "rod_steady_velocity": v, "rod_refined_steady_velocity": vf,
             "rod_numerical_error": relative_difference(v, vf),
             "rod_radius_of_curvature": float(base["radius_of_curvature"][i]),
-            "rod_status": str(base["status"][i]),
+            "rod_status": str(base["status"].values[i]),
             "fem3d_steady_velocity": v3,
             "rod_vs_fem3d": relative_difference(v, v3),
         })
@@ -157,7 +157,7 @@ def plot_case(c: dict, out: Path) -> Path:
         ax.plot(x, v3, "s", label=f"fem3d ({c['fem3d_mesh']})")
     ax.set_xlabel(f"{key} ({c['rows'][0]['unit']})")
     ax.set_ylabel("steady velocity (mm/s)")
-    ax.set_title(f"{c['figure']}: {c['paper']}", fontsize=9)
+    ax.set_title(f"{c['figure']} (paper: {c['paper']})", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
