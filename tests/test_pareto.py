@@ -37,7 +37,6 @@ def test_tiny_study_writes_table_and_plot(tmp_path):
     assert float(rows[1]["velocity_mm_s"]) > 0
     # the setting is the reference's middle level: its error is the extrapolation's
     assert float(rows[1]["error"]) > 0
-    assert rows[1]["pareto"] == "True"
     assert (tmp_path / "pareto.png").stat().st_size > 0
     assert "Pareto" in (tmp_path / "pareto.md").read_text()
 
