@@ -129,6 +129,8 @@ def markdown(cases: list[dict], quick: bool) -> str:
                 verdict = "trend only"
             else:
                 verdict = "within target" if abs(d) <= TARGET else "OUTSIDE target"
+            if r["rod_status"] != "steady":  # its 'steady velocity' is the last window's
+                verdict += f"; rod {r['rod_status']}, not steady"
             lines.append(f"| {r[key]:.4g} | {_mm(r['rod_steady_velocity'])} | "
                          f"{_mm(r['rod_refined_steady_velocity'])} | "
                          f"{_pct(r['rod_numerical_error'])} | "
