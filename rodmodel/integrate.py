@@ -131,14 +131,20 @@ def _transformed_tableau(alpha, gamma, b, b_hat):
     gamma_i = sum_j Gamma_ij."""
     alpha, gamma = np.asarray(alpha), np.asarray(gamma)
     gi = np.linalg.inv(gamma)
-    return dict(A=alpha @ gi, C=-np.tril(gi, -1), m=np.asarray(b) @ gi,
-                m_hat=np.asarray(b_hat) @ gi, c=alpha.sum(1), g=gamma.sum(1),
-                gamma=float(gamma[0, 0]))
+    A, C, m = alpha @ gi, -np.tril(gi, -1), np.asarray(b) @ gi
+    c, g = alpha.sum(1), gamma.sum(1)
+    # the stage loop's tables: rows 1..3 are stages, row 4 evaluates f at the step's end
+    # (weights m, time t1, no C or f_t terms)
+    return dict(A=A, C=C, m=m, m_hat=np.asarray(b_hat) @ gi, c=c, g=g,
+                gamma=float(gamma[0, 0]), A_ext=np.vstack([A, m]),
+                C_ext=np.vstack([C, np.zeros(len(m))]), c_ext=np.append(c, 1.0),
+                g_ext=np.append(g, 0.0))
 
 
 # ROS34PW2 (Rang & Angermann, BIT 45, 2005): 4 stages, order 3 with an embedded order 2,
 # L-stable and stiffly accurate, and a W-method: its order holds for any approximation
-# of the Jacobian, so a Jacobian may be reused across steps.
+# of the Jacobian (reusing one across steps was tried and doubled the rejected steps, so
+# every step builds its own).
 _G = 0.435866521508459
 ROS34PW2 = _transformed_tableau(
     alpha=[[0, 0, 0, 0],
@@ -196,11 +202,8 @@ class RosenbrockW(diffrax.AbstractAdaptiveSolver):
         f_t = products[-1]
         lu = block_lu(jnp.eye(w) / (h * tab["gamma"]) - D, -L, -U)
 
-        # stages 2..4, then f at the step's end (row 4: the solution weights m)
-        A = jnp.asarray(np.vstack([tab["A"], tab["m"]]))
-        C = jnp.asarray(np.vstack([tab["C"], np.zeros(4)]))
-        c = jnp.asarray(np.append(tab["c"], 1.0))
-        g = jnp.asarray(np.append(tab["g"], 0.0))
+        # stages 2..4, then f at the step's end
+        A, C, c, g = (jnp.asarray(tab[k]) for k in ("A_ext", "C_ext", "c_ext", "g_ext"))
         u0 = block_lu_solve(lu, f0 + tab["g"][0] * h * f_t)
         u = jnp.zeros((5, nb, w)).at[0].set(u0)
 
@@ -229,6 +232,8 @@ def make_solver(name: str, n_blocks: int, width: int, newton: str = "newton"):
     """The diffrax solver for `name`: 'ros34pw2' (linearly implicit), or an ESDIRK
     ('kvaerno3', 'kvaerno5', 'implicit_euler') whose stages are solved by `newton`
     ('chord', 'newton', 'verychord') with the block-tridiagonal linear solve."""
+    if name == "ros34pw2":  # no root finder
+        return RosenbrockW(n_blocks, width)
     linsolve = BlockTridiagonal(n_blocks, width)
     # ROS34PW2 is the default. Measured (light-angle, 1 s from rest, median of 3, idle
     # 2-core machine, `python -m validation.bench_rod`): mass-scaled density 1.1e6, 30
@@ -258,8 +263,6 @@ def make_solver(name: str, n_blocks: int, width: int, newton: str = "newton"):
             linear_solver=linsolve, kappa=0.3)
     else:
         raise ValueError(f"rod_model.newton: unknown root finder {newton!r}")
-    if name == "ros34pw2":
-        return RosenbrockW(n_blocks, width)
     if name == "kvaerno3":
         return diffrax.Kvaerno3(root_finder=root)
     if name == "kvaerno5":

@@ -53,6 +53,15 @@ def curvature_radius_3d(pts: np.ndarray) -> float:
     return math.inf if k < 1e-12 else 1.0 / k
 
 
+def mass_centre(centreline: np.ndarray) -> np.ndarray:
+    """(n, 3) mass centres of (n, M, 3) equally spaced points from end to end (the rod
+    model's nodes, fem3d's node layers): trapezoid weights, so a shape change alone (a
+    frictionless rod bending) does not move it; the plain mean of the points would."""
+    w = np.ones(centreline.shape[1])
+    w[[0, -1]] = 0.5
+    return np.einsum("m,nmi->ni", w / w.sum(), centreline)
+
+
 def rolling_measures(t: np.ndarray, centreline: np.ndarray, scene: Scene,
                      window: float | None = None, spin: np.ndarray | None = None) -> dict:
     """The summary figures of a run.
@@ -62,13 +71,7 @@ def rolling_measures(t: np.ndarray, centreline: np.ndarray, scene: Scene,
     Returns SI values (m/s, rad, m) in a flat dict.
     """
     window = scene.run.steady_window if window is None else window
-    # trapezoid weights: for equally spaced points from end to end (the rod model's nodes,
-    # fem3d's node layers) this is the mass centre, so a shape change alone (a frictionless
-    # rod bending) does not move it; the plain mean of the points would
-    w = np.ones(centreline.shape[1])
-    w[[0, -1]] = 0.5
-    cm = np.einsum("m,nmi->ni", w / w.sum(), centreline)
-    g = ground_coordinates(cm, scene)
+    g = ground_coordinates(mass_centre(centreline), scene)
     disp = g[-1] - g[0]
     duration = float(t[-1] - t[0])
     dist = float(np.linalg.norm(disp))
@@ -103,7 +106,7 @@ def steady_change(t: np.ndarray, centreline: np.ndarray, scene: Scene) -> float:
     w = scene.run.steady_window
     if t[-1] - t[0] < 2 * w:
         return math.inf
-    g = ground_coordinates(centreline.mean(axis=1), scene)
+    g = ground_coordinates(mass_centre(centreline), scene)
     a = (t >= t[-1] - 2 * w) & (t < t[-1] - w)
     b = t >= t[-1] - w
     va, vb = slope(t[a], g[a]), slope(t[b], g[b])

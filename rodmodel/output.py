@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .measures import ground_coordinates
+from .measures import ground_coordinates, mass_centre
 from .scene import scene_to_dict, scene_to_toml
 
 
@@ -46,8 +46,7 @@ def plot_run(result, out: Path) -> None:
 
     scene = result.scene
     mm = 1e3
-    cm = result.x.mean(axis=1)
-    g = ground_coordinates(cm, scene) * mm
+    g = ground_coordinates(mass_centre(result.x), scene) * mm
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
     ax[0].plot(g[:, 1], g[:, 0], "-", color="C0")
     ax[0].plot(g[0, 1], g[0, 0], "o", color="C0", label="start")

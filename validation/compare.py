@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rodmodel.measures import ground_coordinates
+from rodmodel.measures import ground_coordinates, mass_centre
 from rodmodel.output import jsonable
 from rodmodel.scene import Scene
 
@@ -61,7 +61,7 @@ def plot_paths(rod, fem, scene: Scene, path: Path) -> None:
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     for res, label in ((rod, "rod model"), (fem, "fem3d")):
-        g = ground_coordinates(res.x.mean(axis=1), scene) * 1e3
+        g = ground_coordinates(mass_centre(res.x), scene) * 1e3
         ax[0].plot(g[:, 1], g[:, 0], label=label)
         ax[1].plot(res.t, np.linalg.norm(g - g[0], axis=1), label=label)
     ax[0].set_xlabel("across / uphill y (mm)")

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from rodmodel.scene import builtin_scene, with_updates
+from validation.compare import relative_difference
 
 FIELDS = ("integrator", "elements", "rtol", "velocity_mm_s", "error", "wall_s",
           "compile_s", "steps", "simulated_s", "status", "pareto")
@@ -83,7 +84,7 @@ def study(scene, elements, rtols, integrators, reference_elements: int,
         s = with_updates(scene, {"rod_model.integrator": integ, "rod_model.n_elements": n,
                                  "rod_model.rtol": rtol})
         row = dict(integrator=integ, elements=n, rtol=rtol, **_timed(s, measure))
-        row["error"] = abs(row["velocity_mm_s"] / ref["velocity_mm_s"] - 1.0)
+        row["error"] = abs(relative_difference(row["velocity_mm_s"], ref["velocity_mm_s"]))
         rows.append(row)
         log(f"{integ:9s} {n:3d} el. rtol {rtol:.0e}: {row['velocity_mm_s']:.5f} mm/s, "
             f"error {100 * row['error']:.3f}%, {row['wall_s']:.2f} s wall "
