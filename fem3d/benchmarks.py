@@ -1,10 +1,14 @@
-"""Reproduce the numbers quoted for fem3d: ``python -m fem3d.benchmarks``.
+"""Reproduce the numbers quoted for fem3d: ``python -m fem3d.benchmarks [WHAT]``.
 
-* locking table: tip deflection of the clamped 13 mm x 0.29 mm rod under
+* ``locking``: tip deflection of the clamped 13 mm x 0.29 mm rod under
   gravity over beam theory (Euler-Bernoulli + Timoshenko shear, with the
   discrete polygonal section's A and I), for the element variants and mesh
   aspect ratios;
-* timing: residual + tangent assembly and linear solve on a 4,968-hex mesh.
+* ``timing``: residual + tangent assembly and linear solve on a 4,968-hex mesh;
+* ``one-turn [--mesh PRESET] [--scene NAME]``: the light-angle scene (60 deg)
+  from rest until the rod has turned once about its axis (the integrated spin
+  reaches 2 pi): wall time, steps, Newton iterations, time per iteration and
+  per step, where the time goes, peak memory.
 """
 from __future__ import annotations
 
@@ -75,6 +79,74 @@ def timing(resolution=MeshResolution(24, 3, 46)):
     return times, t_solve
 
 
+def one_turn(scene_name: str = "light-angle", mesh: str = "medium", max_time: float = 2.0,
+             record_every: float = 2e-3) -> dict:
+    """Run ``scene_name`` in 3D from rest until the rod has turned once (the
+    integrated mean spin about its axis reaches 2 pi), at most ``max_time``
+    simulated seconds; print and return the costs."""
+    import resource
+
+    from rodmodel.measures import ground_coordinates, mass_centre
+    from rodmodel.scene import load_scene, with_updates
+
+    from .dynamics import GeneralizedAlpha, Integrator
+    from .simulate import _control, build_model
+
+    scene = with_updates(load_scene(scene_name), {"fem3d.write_fields": False})
+    t0 = time.perf_counter()
+    model, st = build_model(scene, mesh)
+    ctrl = _control(scene, model, st)
+    integ = Integrator(model, ctrl, GeneralizedAlpha(st["rho_inf"]))
+    stops = sorted({float(t) for s in scene.stimulus for t, _ in s.schedule})
+    state = model.initial_state(0.0)  # compiles the kernels
+    t_setup = time.perf_counter() - t0
+    angle, w_prev, t_prev = 0.0, model.spin(state.u, state.v), state.t
+    x0 = mass_centre(model.centreline(state.u)[None])[0]
+    t0 = time.perf_counter()
+    while abs(angle) < 2 * math.pi and state.t < max_time:
+        state = integ.advance(state, state.t + record_every, stops)
+        w = model.spin(state.u, state.v)
+        angle += 0.5 * (w + w_prev) * (state.t - t_prev)
+        w_prev, t_prev = w, state.t
+        print(f"\r  t = {state.t:.4f} s, turned {abs(angle) / (2 * math.pi):.3f}, "
+              f"{time.perf_counter() - t0:.0f} s wall", end="", flush=True)
+    print()
+    wall = time.perf_counter() - t0
+    s = integ.stats
+    x1 = mass_centre(model.centreline(state.u)[None])[0]
+    rolled = float(np.linalg.norm(np.diff(ground_coordinates(np.stack([x0, x1]), scene),
+                                          axis=0)))
+    out = dict(mesh=mesh, n_elements=int(model.ne), n_dofs=int(model.ndof),
+               simulated_s=float(state.t), turns=abs(angle) / (2 * math.pi),
+               rolled_over_2piR=rolled / (2 * math.pi * scene.rod.radius),
+               setup_and_compile_s=t_setup, wall_s=wall, steps=s.steps, rejected=s.rejected,
+               newton_iterations=s.iterations, assemblies=s.assemblies,
+               krylov_iterations=s.krylov_iterations,
+               s_per_iteration=wall / max(s.iterations, 1), s_per_step=wall / max(s.steps, 1),
+               time_assembly_s=s.time_assembly, time_contact_s=s.time_contact,
+               time_factor_s=s.time_factor, time_solve_s=s.time_solve,
+               time_eigenstrain_s=s.time_eps,
+               peak_memory_GB=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20)
+    integ.fact.release()
+    for k, v in out.items():
+        print(f"  {k:22s} {v:.4g}" if isinstance(v, float) else f"  {k:22s} {v}")
+    return out
+
+
 if __name__ == "__main__":
-    timing()
-    locking_table()
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m fem3d.benchmarks", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("what", nargs="*", default=["timing", "locking"],
+                    choices=["timing", "locking", "one-turn"])
+    ap.add_argument("--mesh", default="medium", help="mesh preset for one-turn")
+    ap.add_argument("--scene", default="light-angle", help="scene for one-turn")
+    args = ap.parse_args()
+    for what in args.what:
+        if what == "timing":
+            timing()
+        elif what == "locking":
+            locking_table()
+        else:
+            one_turn(args.scene, args.mesh)

@@ -15,7 +15,14 @@ uniform in s with the arc-length Jacobian R / sqrt(R^2 - s^2)).
 
 Normal law: pressure p = k_n s_g softplus(-g / s_g) (Pa) on the gap g = n . x_v
 (the plane passes through the origin with unit normal n), a C-infinity
-regularised penalty; s_g = 0.1 * the reference penetration.
+regularised penalty; s_g = 0.1 * the reference penetration; plus a dashpot
+c_n (-dg/dt) acting only while touching (the gap rate over the time step,
+from the previous converged positions), with the total kept >= 0.  Without
+it the rod rings on the penalty spring (omega_c = sqrt(1.5 g / delta), about
+4,000 rad/s for the paper's rods) and an error-controlled step resolves the
+ringing forever; c_n is a fraction (``damping``, 1 = critical, as the rod
+model's ``rod_model.contact_damping``) of the critical value of the rod
+section on its contact strip, c_n = damping * 2 k_n / omega_c.
 
 Stiffness from the scene's scales: the rod of weight per length q = rho g A
 resting on a Winkler penalty foundation sinks by delta with
@@ -55,13 +62,14 @@ __all__ = ["ContactLaw", "ContactSurface", "ContactState", "contact_law", "later
 class ContactLaw(NamedTuple):
     """Parameters of the contact law (SI): normal (3,) unit plane normal; k_n
     (Pa/m) normal penalty; smooth (m) regularisation length of the gap; mu (-);
-    k_t (Pa/m) tangential (stick) penalty."""
+    k_t (Pa/m) tangential (stick) penalty; c_n (Pa s/m) normal dashpot."""
 
     normal: jnp.ndarray
     k_n: float
     smooth: float
     mu: float
     k_t: float
+    c_n: float = 0.0
 
 
 class ContactState(NamedTuple):
@@ -72,7 +80,7 @@ class ContactState(NamedTuple):
 
 
 def contact_law(rod, ground, *, penetration: float = 2e-3, stick_ratio: float = 1.0,
-                normal=None) -> ContactLaw:
+                damping: float = 1.0, normal=None) -> ContactLaw:
     """Contact law of a scene's rod (``scene.rod``) on its ground
     (``scene.ground``), stiffness from the rod's weight, E and R (module doc)."""
     from rodmodel.scene import ground_frame
@@ -83,8 +91,11 @@ def contact_law(rod, ground, *, penetration: float = 2e-3, stick_ratio: float = 
     delta = penetration * R
     k_weight = q / ((4.0 / 3.0) * math.sqrt(2.0 * R) * delta**1.5)
     k_n = max(k_weight, 1e-3 * rod.youngs_modulus / R)
+    # the section on its contact strip (half-width sqrt(2 R delta)): stiffness per
+    # length k_n * 2 sqrt(2 R delta), mass per length rho A
+    omega_c = math.sqrt(k_n * 2.0 * math.sqrt(2.0 * R * delta) / (rod.density * rod.area))
     return ContactLaw(jnp.asarray(n), float(k_n), float(0.1 * delta), float(ground.friction),
-                      float(stick_ratio * k_n))
+                      float(stick_ratio * k_n), float(damping * 2.0 * k_n / omega_c))
 
 
 def lateral_quads(mesh) -> tuple[np.ndarray, int]:
@@ -140,15 +151,19 @@ def _facet_points(Xf, pts, h0, chord0):
     return x + (h0 * scale)[:, None] * nc
 
 
-def _facet_residual(Xf, Xp, tau_n, pts, h0, w, chord0, law: ContactLaw, friction: bool):
+def _facet_residual(Xf, Xp, tau_n, pts, h0, w, chord0, law: ContactLaw, friction: bool,
+                    inv_dt=0.0):
     xv = _facet_points(Xf, pts, h0, chord0)
+    xvp = _facet_points(Xp, pts, h0, chord0)
     n = law.normal
     g = xv @ n
-    p = law.k_n * law.smooth * jax.nn.softplus(-g / law.smooth)
+    pen = law.smooth * jax.nn.softplus(-g / law.smooth)
+    touching = pen / (pen + law.smooth)
+    p = law.k_n * pen - law.c_n * touching * (g - xvp @ n) * inv_dt
+    p = jnp.maximum(p, 0.0)
     f = p[:, None] * n[None, :]
     tau = jnp.zeros_like(tau_n)
     if friction:
-        xvp = _facet_points(Xp, pts, h0, chord0)
         d = xv - xvp
         dt_ = d - (d @ n)[:, None] * n[None, :]
         trial = tau_n - law.k_t * dt_  # the traction opposes the slip
@@ -209,19 +224,21 @@ class ContactSurface:
 
     def _fn(self, friction: bool):
         if friction not in self._fns:
-            def one(Xf, Xp, tau_n, w, law):
+            def one(Xf, Xp, tau_n, w, law, inv_dt):
                 def fun(X):
                     r, aux = _facet_residual(X, Xp, tau_n, self.pts, self.h0, w, self.chord0,
-                                             law, friction)
+                                             law, friction, inv_dt)
                     return r, (r, aux)
                 K, (r, aux) = jax.jacfwd(fun, has_aux=True)(Xf)
                 return r, K.reshape(12, 12), aux
-            self._fns[friction] = jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, None)))
+            self._fns[friction] = jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, None, None)))
         return self._fns[friction]
 
     def evaluate(self, x_nodes, x_prev, state: ContactState, law: ContactLaw,
-                 margin: float = 0.1):
-        """Contact residual and tangent.  Only facets with a node closer to the
+                 margin: float = 0.1, dt=None):
+        """Contact residual and tangent over a time step dt (s) from the
+        positions x_prev (``dt=None``: no normal damping, a static evaluation).
+        Only facets with a node closer to the
         plane than ``margin`` * R are evaluated (padded to a multiple of 32 so
         that few shapes are compiled); the others carry no force and their
         tractions are reset to zero (they are out of contact)."""
@@ -242,8 +259,9 @@ class ContactSurface:
         w[nc:] = 0.0
         Xf = jnp.asarray(x_nodes[self.quads[idx]])
         Xp = jnp.asarray(np.asarray(x_prev)[self.quads[idx]])
+        inv_dt = 0.0 if dt is None else 1.0 / dt
         r, K, (tau, p, g) = self._fn(friction)(Xf, Xp, jnp.asarray(state.tau[idx]),
-                                               jnp.asarray(w), law)
+                                               jnp.asarray(w), law, inv_dt)
         r, K = np.asarray(r)[:nc], np.asarray(K)[:nc]
         R = np.bincount(self.dofs[cand].ravel(), weights=r.ravel(), minlength=self.ndof)
         Kd = np.bincount(self.pos.reshape(self.nf, -1)[cand].ravel(), weights=K.ravel(),

@@ -30,15 +30,23 @@ stored in the state, so the state at t_{n+1} is complete and consistent
   weighted centroids of the quadrature points of each axial Gauss station) and
   axes (central differences of those centres) of the current Newton iterate:
   the residual at an iterate uses the field of that iterate (so the converged
-  state is exact), the tangent omits d eps / d u (lagged by one iteration).
+  state is exact); the tangent leaves d eps / d u out unless the model is
+  built with ``eigenstrain_tangent`` (then a matrix-free JAX product, solved
+  by GMRES preconditioned with the factorised sparse tangent: exact Newton,
+  but measured not to pay, see :class:`DynamicModel`).
   With a response time tau_r > 0 the material eigenstrain relaxes exactly for
   a field held over the step: eps_{n+1} = f + (eps_n - f) exp(-dt / tau_r).
 * Newton with a backtracking line search on ||r|| (full Newton by default;
   with ``reuse_ratio`` > 0, modified Newton: the factorization is kept across
   iterations and steps while the residual falls at least by that factor per
-  iteration, refreshed otherwise, invalidated when dt changes), step halving on non-convergence, growth by ``grow`` after
-  ``easy_steps`` steps that converged in <= ``easy_iterations`` iterations, and
-  :class:`ConvergenceError` below ``dt_min``.
+  iteration, refreshed otherwise, invalidated when dt changes), step halving
+  on non-convergence, and :class:`ConvergenceError` below ``dt_min``.
+* Step size from the local error (Zienkiewicz & Xie 1991,
+  :meth:`Integrator.error_ratio`): steps whose error exceeds the tolerance
+  are redone shorter; the next step is the one that meets it (growth at most
+  ``grow``, none after a step that needed more than ``easy_iterations``).
+* Incompatible modes: one element evaluation per assembly, the mode
+  equations converging with the global Newton iteration.
 """
 from __future__ import annotations
 
@@ -165,6 +173,7 @@ class DynState:
         """Flat dict of numpy arrays (checkpoint)."""
         d = dict(t=np.float64(self.t), u=self.u, v=self.v, a=self.a,
                  mode_u=np.asarray(self.modes.u), mode_alpha=np.asarray(self.modes.alpha),
+                 mode_S=np.asarray(self.modes.S), mode_d=np.asarray(self.modes.d),
                  mode_v=self.mode_v, mode_a=self.mode_a, eps=self.eps, G=self.G)
         if self.contact is not None:
             d["contact_tau"] = self.contact.tau
@@ -173,9 +182,11 @@ class DynState:
 
     @classmethod
     def from_arrays(cls, d, n_elements: int) -> "DynState":
-        u = np.asarray(d["mode_u"])
-        modes = kn.ModeState(jnp.asarray(u), jnp.asarray(d["mode_alpha"]),
-                             jnp.zeros((n_elements, 3 * kn.N_MODES, 3 * kn.N_NODES)))
+        alpha = jnp.asarray(d["mode_alpha"])
+        S = d["mode_S"] if "mode_S" in d else np.zeros(  # checkpoints before 2026-12
+            (n_elements, 3 * kn.N_MODES, 3 * kn.N_NODES))
+        dd = d["mode_d"] if "mode_d" in d else np.zeros((n_elements, 3 * kn.N_MODES))
+        modes = kn.ModeState(jnp.asarray(d["mode_u"]), alpha, jnp.asarray(S), jnp.asarray(dd))
         contact = ContactState(np.asarray(d["contact_tau"])) if "contact_tau" in d else None
         return cls(float(d["t"]), np.asarray(d["u"]), np.asarray(d["v"]), np.asarray(d["a"]),
                    modes, np.asarray(d["mode_v"]), np.asarray(d["mode_a"]), np.asarray(d["eps"]),
@@ -195,6 +206,7 @@ class StepStats:
     time_factor: float = 0.0
     time_solve: float = 0.0
     time_eps: float = 0.0
+    krylov_iterations: int = 0
 
 
 def _viscous_piola(H, Hdot, mat):
@@ -207,9 +219,11 @@ def _viscous_piola(H, Hdot, mat):
     return F @ Sv
 
 
-def _dyn_system(visc: bool):
+def _dyn_system(visc: bool, eps_jacobian: bool):
     """Element system elastic + Kelvin-Voigt viscous at the Newmark rate
-    qdot = c (q - q_n) + w; eargs = (eps, q_n, w), params = (mat, c).
+    qdot = c (q - q_n) + w; eargs = (eps, q_n, w), params = (mat, c); with
+    ``eps_jacobian`` also the elastic force per unit eigenstrain (33, nq) (the
+    viscous stress does not depend on the eigenstrain).
 
     The viscous part is structured like the elastic one: per quadrature point
     P_v(H, c (H - H_n) + W) with its 9 x 9 total derivative from jax.jacfwd,
@@ -218,7 +232,8 @@ def _dyn_system(visc: bool):
     def system(q, geo, eargs, params):
         eps, qn, w = eargs
         mat, c = params
-        r, K = kn.element_elastic_system(q, geo, eps, mat, True)
+        out = kn.element_elastic_system(q, geo, eps, mat, True, eps_jacobian)
+        r, K = out[0], out[1]
         if visc:
             B = geo.B
             H = jnp.einsum("ai,qak->qik", q, B)
@@ -233,17 +248,22 @@ def _dyn_system(visc: bool):
             n = 3 * kn.N_Q
             r = r + rv.reshape(n)
             K = K + Kv.reshape(n, n)
-        return r, K
+        return (r, K) + tuple(out[2:])
     return system
 
 
 _ASSEMBLERS = {}
 
 
-def _assembler(visc: bool):
-    if visc not in _ASSEMBLERS:
-        _ASSEMBLERS[visc] = kn.make_assembler(_dyn_system(visc))
-    return _ASSEMBLERS[visc]
+def _assembler(visc: bool, eps_jacobian: bool):
+    key = (visc, eps_jacobian)
+    if key not in _ASSEMBLERS:
+        # one pass: the modes converge with the global Newton iteration instead of
+        # an inner loop per assembly (light-angle, coarse mesh: 2-3 element
+        # evaluations per assembly before)
+        _ASSEMBLERS[key] = kn.make_assembler(_dyn_system(*key), one_pass=True,
+                                             eps_jacobian=eps_jacobian)
+    return _ASSEMBLERS[key]
 
 
 @jax.jit
@@ -263,15 +283,25 @@ class DynamicModel:
     rho : density (kg/m^3)
     gravity : (3,) lab gravity vector (m/s^2)
     law : ContactLaw or None (no ground)
-    stimulus : callable (model, x_q (ne, nq, 3), t) -> eps field (ne, nq), or None
+    stimulus : JAX-traceable callable (points (n, 3), centres (n, 3), axes (n, 3),
+        s_frac (n,), t) -> eps field (n,) at current points whose section
+        centres and unit axes are given (e.g. :func:`rodmodel.stimulus.point_eigenstrain`
+        with xp = jax.numpy), or None
     response_time : tau_r (s)
     pushes : list of (start, duration, (3,) lab acceleration)
     radius : rod radius R (m)
+    eigenstrain_tangent : put d f / d eps d eps / d u (the Eulerian eigenstrain
+        moves with the material) into the Newton step, by GMRES preconditioned
+        with the sparse tangent.  Off by default: measured on light-angle
+        (coarse mesh, 0-0.1 s, one core each) it saves 8% of the Newton
+        iterations (473 against 514) but costs as much in Krylov solves and the
+        element eigenstrain Jacobian (249.5 s against 240.9 s); without it the
+        converged state is the same (the residual uses the field of each iterate).
     """
 
     def __init__(self, mesh, mat: kn.Material, rho: float, gravity, radius: float, *,
                  law: Optional[ContactLaw] = None, stimulus=None, response_time: float = 0.0,
-                 pushes=(), n_circ: int = 8):
+                 pushes=(), n_circ: int = 8, eigenstrain_tangent: bool = False):
         self.mesh = mesh
         self.mat = mat
         self.rho = float(rho)
@@ -292,7 +322,8 @@ class DynamicModel:
         self.ne = mesh.nelements
         self.nq = self.geometry_np.wdet.shape[1]
         self.visc = mat.beta > 0
-        self._assemble = _assembler(self.visc)
+        self.eigenstrain_tangent = bool(eigenstrain_tangent and stimulus is not None)
+        self._assemble = _assembler(self.visc, self.eigenstrain_tangent)
         # consistent mass on the same pattern
         from skfem.quadrature import get_quadrature
         from skfem.refdom import RefHex
@@ -321,6 +352,15 @@ class DynamicModel:
         ns = int(np.sum(np.abs(mesh.p[0] - x0) < 1e-9 * (x1 - x0)))
         self.n_section_nodes = ns
         self.n_layers = mesh.nvertices // ns
+        if stimulus is not None:
+            self._field = jax.jit(self._field_at)
+
+            def coupling(u, t, Ec, du):
+                de = jax.jvp(lambda u_: self._field_at(u_, t), (u,), (du,))[1]
+                f = jnp.einsum("eaq,eq->ea", Ec, de)
+                return jnp.zeros(self.ndof).at[self.edofs.reshape(-1)].add(f.reshape(-1))
+
+            self._coupling = jax.jit(coupling)
 
     # ----------------------------------------------------------- kinematics
     def positions(self, u) -> np.ndarray:
@@ -333,18 +373,25 @@ class DynamicModel:
         return self.xq + np.einsum("qa,eai->eqi", self.N, Ue)
 
     def sections(self, xq_cur):
-        """Section centres and unit axes (n_stations, 3) of the Gauss stations."""
-        w = self.geometry_np.wdet.ravel()
+        """Section centres and unit axes (n_stations, 3) of the Gauss stations
+        from current quadrature-point positions xq_cur (ne, nq, 3) (JAX,
+        differentiable): volume-weighted centroids, axes by central
+        differences (one-sided at the ends)."""
+        w = jnp.asarray(self.geometry_np.wdet.ravel())
+        c = jax.ops.segment_sum(w[:, None] * xq_cur.reshape(-1, 3), jnp.asarray(
+            self.station.ravel()), num_segments=self.n_stations)
+        c = c / jnp.asarray(self.station_w)[:, None]
+        d = jnp.concatenate([c[1:2] - c[:1], c[2:] - c[:-2], c[-1:] - c[-2:-1]])
+        return c, d / jnp.linalg.norm(d, axis=1, keepdims=True)
+
+    def _field_at(self, u, t):
+        """Eigenstrain field (ne, nq) of the stimulus at displacement u (JAX)."""
+        Ue = u[self.edofs].reshape(self.ne, 8, 3)
+        xq = jnp.asarray(self.xq) + jnp.einsum("qa,eai->eqi", jnp.asarray(self.N), Ue)
+        c, d = self.sections(xq)
         st = self.station.ravel()
-        c = np.stack([np.bincount(st, weights=w * xq_cur[..., i].ravel(),
-                                  minlength=self.n_stations) for i in range(3)], axis=1)
-        c /= self.station_w[:, None]
-        d = np.empty_like(c)
-        d[1:-1] = c[2:] - c[:-2]
-        d[0] = c[1] - c[0]
-        d[-1] = c[-1] - c[-2]
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
-        return c, d
+        e = self.stimulus(xq.reshape(-1, 3), c[st], d[st], jnp.asarray(self.s_frac.ravel()), t)
+        return e.reshape(self.ne, self.nq)
 
     def centreline(self, u) -> np.ndarray:
         """Mass-weighted centres (n_layers, 3) of the node layers."""
@@ -368,9 +415,18 @@ class DynamicModel:
         return float(np.mean(np.sum(L * d, axis=1) / I))
 
     def eigenstrain_field(self, u, t) -> np.ndarray:
+        """Eigenstrain field eps(x(u), t) (ne, nq) at the quadrature points."""
         if self.stimulus is None:
             return np.zeros((self.ne, self.nq))
-        return self.stimulus(self, self.quadrature_positions(u), t)
+        return np.asarray(self._field(jnp.asarray(u), float(t)))
+
+    def eigenstrain_coupling(self, u, t, Ec, du) -> np.ndarray:
+        """(d f_int / d eps) (d eps / d u) du (ndof,) (N): the internal force
+        that a displacement change du makes through the Eulerian eigenstrain
+        (its depth below the lit surface moves with the material); Ec
+        (ne, 24, nq) is the condensed force per unit eigenstrain of the
+        assembly at u."""
+        return np.asarray(self._coupling(jnp.asarray(u), float(t), Ec, jnp.asarray(du)))
 
     # ----------------------------------------------------------- loads
     def acceleration_field(self, t) -> np.ndarray:
@@ -400,11 +456,15 @@ class DynamicModel:
 
     # ----------------------------------------------------------- assembly
     def assemble(self, u, modes, eps, qn, w, c):
-        R, Kd, modes_new, _ = self._assemble(
+        """Condensed residual (ndof,), tangent data (nnz,) at fixed eigenstrain,
+        the new mode state and, with a stimulus, the condensed force per unit
+        eigenstrain Ec (ne, 24, nq) (jax array; None without a stimulus)."""
+        out = self._assemble(
             jnp.asarray(u), modes, self.geometry, self.edofs, self.scatter,
             (jnp.asarray(eps), jnp.asarray(qn), jnp.asarray(w)), (self.mat, c),
             nnz=self.pattern.nnz)
-        return np.asarray(R), np.asarray(Kd), modes_new
+        Ec = out[4] if len(out) > 4 else None
+        return np.asarray(out[0]), np.asarray(out[1]), out[2], Ec
 
     def stress(self, state: DynState) -> np.ndarray:
         """First Piola stress (ne, nq, 3, 3) (Pa) at the state (elastic part)."""
@@ -436,8 +496,11 @@ class DynamicModel:
         wv = np.concatenate([v[self.edofs_np].reshape(self.ne, 8, 3),
                              np.zeros((self.ne, 3, 3))], axis=1)
         # mode rates are unknown at rest-like starts; solve modes at u with c = 0
-        for _ in range(2):
-            R, _, modes = self.assemble(u, modes, eps, qn, wv, 0.0)
+        # (each one-pass assembly is one element Newton step on the modes)
+        for _ in range(20):
+            R, _, modes, _ = self.assemble(u, modes, eps, qn, wv, 0.0)
+            if float(jnp.max(jnp.abs(modes.d))) <= 1e-12 * self.radius:
+                break
         contact = None
         pressure = None
         Rc = 0.0
@@ -467,13 +530,11 @@ class StepControl:
     dt: float
     dt_min: float
     dt_max: float
-    grow: float = 1.5
-    easy_iterations: int = 4
-    easy_steps: int = 3
+    grow: float = 2.0            # largest growth of dt per accepted step
+    easy_iterations: int = 4     # no growth after a step that took more Newton iterations
     max_iterations: int = 15
     rtol: float = 1e-6           # residual tolerance relative to force_scale
     force_scale: float = 1.0     # N
-    utol: float = 1e-9           # increment tolerance relative to length_scale
     length_scale: float = 1.0    # m
     max_line_search: int = 5
     # keep a factorization while ||r|| falls by this factor per iteration; 0 = refresh
@@ -482,7 +543,11 @@ class StepControl:
     # iterations win: phototropic-flat, coarse, 6 ms: 53 iterations / 25.7 s at 0
     # against 98 / 35.9 s at 0.3
     reuse_ratio: float = 0.0
-    max_travel: float = 0.05     # fraction of R a node may travel per step (accuracy cap)
+    max_travel: float = 0.5      # fraction of R a node may travel per step (a cap)
+    # local displacement error per step allowed, as a fraction of length_scale
+    # (see Integrator.error_ratio)
+    error_tolerance: float = 1e-3
+    krylov_rtol: float = 1e-6    # GMRES tolerance of the eigenstrain-coupled Newton step
 
 
 class Integrator:
@@ -499,7 +564,6 @@ class Integrator:
         self.stats = StepStats()
         self.fact = Factorization()
         self._fact_key = None
-        self._easy = 0
         self.verbose = False
 
     # ----------------------------------------------------------- one step
@@ -522,21 +586,53 @@ class Integrator:
                              np.asarray(state.modes.alpha)], axis=1)
         w = np.concatenate([wv[m.edofs_np].reshape(ne, 8, 3), wm.reshape(ne, 3, 3)], axis=1)
         t0 = time.perf_counter()
-        R, Kd, modes = m.assemble(u, modes_guess, eps, qn, w, c)
+        R, Kd, modes, Ec = m.assemble(u, modes_guess, eps, qn, w, c)
         self.stats.time_assembly += time.perf_counter() - t0
         self.stats.assemblies += 1
         tau = p = None
         if m.contact is not None:
             t0 = time.perf_counter()
             Rc, Kc, tau, p, _ = m.contact.evaluate(m.positions(u), m.positions(state.u),
-                                                   state.contact, m.law)
+                                                   state.contact, m.law, dt=dt)
             R = R + Rc
             Kd = Kd + Kc
             self.stats.time_contact += time.perf_counter() - t0
         G = R - m.external(t1)
         af, am = s.alpha_f, s.alpha_m
         r = m.M @ ((1 - am) * a1 + am * state.a) + (1 - af) * G + af * state.G
-        return r, Kd, dict(a=a1, eps=eps, modes=modes, tau=tau, p=p, G=G)
+        coupling = None
+        if Ec is not None:
+            # d r / d eps = (1 - a_f) Ec; d eps / d field = 1 - exp(-dt / tau_r)
+            lag = 1.0 - math.exp(-dt / m.response_time) if m.response_time > 0 else 1.0
+            coupling = (u, t1, Ec, (1 - af) * lag)
+        return r, Kd, dict(a=a1, eps=eps, modes=modes, tau=tau, p=p, G=G, coupling=coupling)
+
+    def _solve(self, r, coupling):
+        """Newton increment du with (A + C) du = -r: A the factorised sparse
+        matrix, C the eigenstrain coupling (matrix-free, JAX forward mode),
+        by GMRES preconditioned with A's factorization (the coupling is a
+        perturbation: a few Krylov iterations, each one back-substitution)."""
+        t0 = time.perf_counter()
+        du = -self.fact.solve(r)
+        if coupling is not None:
+            u, t1, Ec, w = coupling
+            A, m = self.fact.A, self.model
+            n = r.size
+            op = spla.LinearOperator((n, n), dtype=float, matvec=lambda v: A @ v + w * (
+                m.eigenstrain_coupling(u, t1, Ec, v)))
+            prec = spla.LinearOperator((n, n), dtype=float, matvec=self.fact.solve)
+            count = [0]
+
+            def callback(_):
+                count[0] += 1
+
+            x, _ = spla.gmres(op, -r, x0=du, M=prec, rtol=self.ctrl.krylov_rtol, atol=0.0,
+                              restart=20, maxiter=2, callback=callback, callback_type="pr_norm")
+            self.stats.krylov_iterations += count[0]
+            if np.all(np.isfinite(x)):  # else keep the sparse-tangent step
+                du = x
+        self.stats.time_solve += time.perf_counter() - t0
+        return du
 
     def _matrix(self, Kd, dt):
         s = self.scheme
@@ -575,9 +671,7 @@ class Integrator:
             if self._fact_key is None:
                 self._refactor(Kd, dt)
                 fresh = True
-            t0 = time.perf_counter()
-            du = -self.fact.solve(r)
-            self.stats.time_solve += time.perf_counter() - t0
+            du = self._solve(r, aux["coupling"])
             s_ls, accepted = 1.0, None
             for trial in range(ctrl.max_line_search):
                 u1 = u + s_ls * du
@@ -619,6 +713,16 @@ class Integrator:
         return new, it
 
     # ----------------------------------------------------------- adaptive
+    def error_ratio(self, old: DynState, new: DynState, dt: float) -> float:
+        """Local error of the step over the tolerance (accept <= 1).
+
+        Zienkiewicz & Xie (1991): Newmark's displacement is exact for a
+        constant acceleration and its local error is dt^2 (beta - 1/6)
+        (a_{n+1} - a_n) to leading order; taken in the max norm over the dofs
+        against ``error_tolerance * length_scale``."""
+        e = dt * dt * abs(self.scheme.beta - 1.0 / 6.0) * np.max(np.abs(new.a - old.a))
+        return float(e / (self.ctrl.error_tolerance * self.ctrl.length_scale))
+
     def advance(self, state: DynState, t_end: float, stops=()) -> DynState:
         """Step from state.t to exactly t_end, hitting the times in ``stops``."""
         ctrl = self.ctrl
@@ -643,23 +747,33 @@ class Integrator:
             except _StepFailed as err:
                 self.stats.rejected += 1
                 self._fact_key = None
-                self._easy = 0
                 ctrl.dt = 0.5 * dt
                 if ctrl.dt < ctrl.dt_min:
                     raise ConvergenceError(
                         f"time step fell below {ctrl.dt_min:.3g} s at t = {state.t:.6g} s: "
                         f"{err}", state.t, dt, err.residual) from None
                 continue
+            err = self.error_ratio(state, state_new, dt)
+            if err > 1.0:  # too inaccurate: retry shorter (Newton converged, so no refresh)
+                self.stats.rejected += 1
+                ctrl.dt = dt * max(0.2, 0.9 * err ** (-1.0 / 3.0))
+                if ctrl.dt < ctrl.dt_min:
+                    raise ConvergenceError(
+                        f"time step fell below {ctrl.dt_min:.3g} s at t = {state.t:.6g} s: "
+                        f"local error {err:.3g} x the tolerance", state.t, dt, math.nan)
+                continue
             if t_end - state_new.t < eps_t:
                 state_new.t = t_end
             state = state_new
-            if its <= ctrl.easy_iterations:
-                self._easy += 1
-                if self._easy >= ctrl.easy_steps and not short:
-                    ctrl.dt = min(ctrl.dt_max, ctrl.grow * ctrl.dt)
-                    self._easy = 0
-            else:
-                self._easy = 0
+            # third-order local error: the step that would meet the tolerance, growth
+            # limited (and none after a hard Newton solve or a step cut short by a stop)
+            grow = min(ctrl.grow, 0.9 * max(err, 1e-12) ** (-1.0 / 3.0))
+            if its > ctrl.easy_iterations:
+                grow = min(grow, 1.0)
+            if not short:
+                ctrl.dt = min(ctrl.dt_max, dt * grow)
+            elif grow < 1.0:
+                ctrl.dt = min(ctrl.dt, dt * grow)
         return state
 
 

@@ -206,19 +206,23 @@ class ModeState(NamedTuple):
     """Element mode state carried between assemblies (jax arrays).
 
     u : (ndof,) displacement (m) at which it was computed; alpha : (ne, 3, 3)
-    converged mode amplitudes (m) there; S : (ne, 9, 24) their sensitivity
-    d alpha / d u_e = -K_aa^-1 K_au (linear predictor: the next assembly at u'
-    starts its element Newton from alpha + S (u'_e - u_e))."""
+    mode amplitudes (m) there; S : (ne, 9, 24) their sensitivity
+    d alpha / d u_e = -K_aa^-1 K_au; d : (ne, 9) the Newton correction
+    -K_aa^-1 r_a still owed at (u, alpha) (zero when the mode equations were
+    solved).  Linear predictor: the next assembly at u' starts from
+    alpha + d + S (u'_e - u_e)."""
 
     u: jnp.ndarray
     alpha: jnp.ndarray
     S: jnp.ndarray
+    d: jnp.ndarray
 
 
 def zero_state(n_elements: int, ndof: int) -> ModeState:
     """Mode state of the reference configuration."""
     return ModeState(jnp.zeros(ndof), zero_alpha(n_elements),
-                     jnp.zeros((n_elements, 3 * N_MODES, 3 * N_NODES)))
+                     jnp.zeros((n_elements, 3 * N_MODES, 3 * N_NODES)),
+                     jnp.zeros((n_elements, 3 * N_MODES)))
 
 
 # ---------------------------------------------------------------- constitutive
@@ -310,27 +314,38 @@ def _qp_energy(z, eps, eps0, mat: Material, fbar: bool):
     return strain_energy_density(F, eps, mat, Je_bar)
 
 
-def element_elastic_system(q, geo, eps, mat: Material, fbar: bool = True):
+def element_elastic_system(q, geo, eps, mat: Material, fbar: bool = True,
+                           eps_jacobian: bool = False):
     """Internal force r (33,) (N) and its exact tangent K (33, 33) (N/m) of
-    :func:`element_energy`, flattened as q.reshape(-1).
+    :func:`element_energy`, flattened as q.reshape(-1); with ``eps_jacobian``
+    also E = dr/d eps (33, nq) (N), the force per unit change of the
+    eigenstrain at each quadrature point.
 
     Structured automatic differentiation: the energy is sum_q wdet_q W(z_q)
     with z_q = (q^T B_q, q^T B0) linear in q, so r = sum_q wdet M_q^T dW/dz
     and K = sum_q wdet M_q^T d2W/dz2 M_q with the 18x18 Hessian of the
     pointwise density from jax.hessian (cheaper than differentiating the
-    33-dof element function; no finite differences)."""
+    33-dof element function; no finite differences).  dW/dz depends on the
+    eigenstrain through eps_q and, with F-bar, the element mean eps0, so E
+    takes two forward derivatives per point."""
     Bs = jnp.stack([geo.B, jnp.broadcast_to(geo.B0, geo.B.shape)], axis=1)  # (nq, 2, 11, 3)
     z = jnp.einsum("ai,qsak->qsik", q, Bs)  # (nq, 2, 3, 3)
     eps0 = jnp.mean(eps)
-    f = lambda z_, e_: _qp_energy(z_, e_, eps0, mat, fbar)
-    g = jax.vmap(jax.grad(f))(z, eps)  # (nq, 2, 3, 3)
-    H = jax.vmap(jax.hessian(f))(z, eps)  # (nq, 2, 3, 3, 2, 3, 3)
+    f = lambda z_, e_, e0_: _qp_energy(z_, e_, e0_, mat, fbar)
+    g = jax.vmap(jax.grad(f), in_axes=(0, 0, None))(z, eps, eps0)  # (nq, 2, 3, 3)
+    H = jax.vmap(jax.hessian(f), in_axes=(0, 0, None))(z, eps, eps0)  # (nq, 2, 3, 3, 2, 3, 3)
     w = geo.wdet
     r = jnp.einsum("q,qsik,qsak->ai", w, g, Bs)
     HB = jnp.einsum("qsiktjl,qtbl->qsikbj", H, Bs)
     K = jnp.einsum("q,qsak,qsikbj->aibj", w, Bs, HB)
     n = 3 * N_Q
-    return r.reshape(n), K.reshape(n, n)
+    if not eps_jacobian:
+        return r.reshape(n), K.reshape(n, n)
+    dg = jax.vmap(jax.jacfwd(jax.grad(f), argnums=(1, 2)), in_axes=(0, 0, None))(z, eps, eps0)
+    Eq = jnp.einsum("q,qsik,qsak->aiq", w, dg[0], Bs)  # through eps_q itself
+    E0 = jnp.einsum("q,qsik,qsak->ai", w, dg[1], Bs)  # through the element mean eps0
+    E = Eq + E0[..., None] / eps.shape[0]
+    return r.reshape(n), K.reshape(n, n), E.reshape(n, eps.shape[0])
 
 
 def element_elastic_residual(q, geo, eps, mat: Material, fbar: bool = True):
@@ -370,7 +385,8 @@ def element_viscous_residual(q, qdot, geo, mat: Material):
 # ---------------------------------------------------------------- assembly
 
 def make_assembler(element_system: Callable, *, max_inner: int = 25,
-                   inner_tol: float = 1e-8, max_mode_step: float = 0.25):
+                   inner_tol: float = 1e-8, max_mode_step: float = 0.25,
+                   one_pass: bool = False, eps_jacobian: bool = False):
     """Build a jitted condensing assembler for an element system.
 
     ``element_system(q, geo, elem_args, params) -> (r (33,), K (33, 33))``: the
@@ -389,17 +405,28 @@ def make_assembler(element_system: Callable, *, max_inner: int = 25,
     predicts alpha = state.alpha + S (u_e - state.u_e), solves the mode
     equations r_a = 0 by Newton (at most ``max_inner`` steps, each limited to
     ``max_mode_step * h``, until the next step max|d alpha| <= inner_tol * h; the
-    condensed residual below is then exact to O(inner_tol^2)) and returns
-    ``(R (ndof,), K_data (nnz,), new_state, inner_step (ne,))``: the condensed
+    condensed residual below is then exact to O(inner_tol^2)).  With
+    ``one_pass`` the element is evaluated once, at the predicted alpha, and
+    the mode equations are left to converge with the global Newton iteration
+    (Simo & Armero 1992: the condensed residual below carries the mode
+    residual, and the correction it owes goes into the next prediction as
+    ``state.d``), which halves the cost of an assembly inside a Newton loop.
+    With ``eps_jacobian`` the element system returns a third output, the
+    force per unit eigenstrain E (33, nq), and the assembly returns its
+    condensed form Ec = E_u - K_ua K_aa^-1 E_a (ne, 24, nq) as a fifth value.
+    It returns
+    ``(R (ndof,), K_data (nnz,), new_state, owed (ne,))``: the condensed
     residual R = r_u - K_ua K_aa^-1 r_a and tangent K = K_uu - K_ua K_aa^-1 K_au
-    in CSR data order, the new :class:`ModeState` at u, and the last relative
-    mode step (diagnostics).
+    in CSR data order, the new :class:`ModeState` at u, and the mode correction
+    still owed relative to the element size (diagnostics; ~0 unless one_pass).
     """
     nu = 3 * N_NODES
+    n_out = 3 if eps_jacobian else 2
 
     def elem(ue, ae, geo, eargs, params):
         def system(a):
-            return element_system(jnp.concatenate([ue, a]).reshape(N_Q, 3), geo, eargs, params)
+            out = element_system(jnp.concatenate([ue, a]).reshape(N_Q, 3), geo, eargs, params)
+            return out[0], out[1]
 
         def mode_step(r, K):
             da = -jnp.linalg.solve(K[nu:, nu:], r[nu:])
@@ -416,24 +443,35 @@ def make_assembler(element_system: Callable, *, max_inner: int = 25,
             _, da, it, _, _ = state
             return (it < max_inner) & (jnp.max(jnp.abs(da)) > inner_tol * geo.h)
 
-        r0, K0 = system(ae)
-        a, da, _, r, K = jax.lax.while_loop(cond, body, (ae, mode_step(r0, K0), 0, r0, K0))
-        step = jnp.max(jnp.abs(da)) / geo.h
-        X = jnp.linalg.solve(K[nu:, nu:], jnp.concatenate([K[nu:, :nu], r[nu:, None]], axis=1))
+        if one_pass:
+            a = ae
+            out = element_system(jnp.concatenate([ue, a]).reshape(N_Q, 3), geo, eargs, params)
+        else:
+            r0, K0 = system(ae)
+            a, _, _, r, K = jax.lax.while_loop(cond, body, (ae, mode_step(r0, K0), 0, r0, K0))
+            out = (r, K) if n_out == 2 else element_system(
+                jnp.concatenate([ue, a]).reshape(N_Q, 3), geo, eargs, params)
+        r, K = out[0], out[1]
+        cols = [K[nu:, :nu], r[nu:, None]] + ([out[2][nu:]] if n_out == 3 else [])
+        X = jnp.linalg.solve(K[nu:, nu:], jnp.concatenate(cols, axis=1))
         Kc = K[:nu, :nu] - K[:nu, nu:] @ X[:, :nu]
         rc = r[:nu] - K[:nu, nu:] @ X[:, nu]
-        return rc, Kc, a, -X[:, :nu], step
+        owed = -X[:, nu]
+        Ec = (out[2][:nu] - K[:nu, nu:] @ X[:, nu + 1:]) if n_out == 3 else jnp.zeros(())
+        return rc, Kc, a, -X[:, :nu], owed, Ec
 
     velem = jax.vmap(elem, in_axes=(0, 0, 0, 0, None))
 
     def assemble(u, state, geometry, edofs, scatter, elem_args, params, nnz):
         ue = u[edofs]  # (ne, 24)
-        guess = state.alpha.reshape(-1, 3 * N_MODES) + jnp.einsum(
+        guess = state.alpha.reshape(-1, 3 * N_MODES) + state.d + jnp.einsum(
             "emn,en->em", state.S, ue - state.u[edofs])
-        rc, Kc, a, S, step = velem(ue, guess, geometry, elem_args, params)
+        rc, Kc, a, S, owed, Ec = velem(ue, guess, geometry, elem_args, params)
         R = jnp.zeros(u.shape[0], dtype=rc.dtype).at[edofs.reshape(-1)].add(rc.reshape(-1))
         Kd = jax.ops.segment_sum(Kc.reshape(-1), scatter, num_segments=nnz)
-        return R, Kd, ModeState(u, a.reshape(-1, N_MODES, 3), S), step
+        step = jnp.max(jnp.abs(owed), axis=1) / geometry.h
+        new = ModeState(u, a.reshape(-1, N_MODES, 3), S, owed)
+        return (R, Kd, new, step) if n_out == 2 else (R, Kd, new, step, Ec)
 
     return jax.jit(assemble, static_argnames=("nnz",))
 

@@ -18,10 +18,12 @@ continues from it).  A run that fails (Newton below the step floor, non-finite
 state, runaway energy) raises :class:`Fem3dError` whose ``.result`` holds every
 state recorded before the failure; the run directory is written first.
 
-Numerical settings not (yet) in ``scene.fem3d`` are read with defaults:
-``rho_inf`` (0.8), ``rtol`` (1e-6), ``contact_penetration`` (2e-3),
-``stick_ratio`` (1.0), ``contact_points`` (8 around per facet),
-``max_time_step`` (output interval), ``max_travel`` (0.05 R per step),
+Numerical settings (``scene.fem3d``, defaults): ``rho_inf`` (0.8), ``rtol``
+(1e-6), ``contact_penetration`` (2e-3), ``stick_ratio`` (1.0),
+``contact_damping`` (1.0 = critical), ``contact_points`` (8 around per facet),
+``step_tolerance`` (local displacement error per step, 1e-3 R),
+``max_time_step`` (output interval), ``max_travel`` (a cap, 0.5 R per step),
+``eigenstrain_tangent`` (False),
 ``checkpoint_every`` (10 outputs), ``write_fields`` (True), ``field_every`` (1).
 """
 from __future__ import annotations
@@ -142,24 +144,24 @@ def build_model(scene: Scene, mesh=None):
                       scene.damping.time)
     gravity = np.array([0.0, 0.0, -gr.gravity])
     law = (contact_law(rod, gr, penetration=st["contact_penetration"],
-                       stick_ratio=st["stick_ratio"]) if gr.enabled else None)
+                       stick_ratio=st["stick_ratio"], damping=st["contact_damping"])
+           if gr.enabled else None)
     pushes = [(pu.start, pu.duration,
                (pu.delta_v[0] * ex + pu.delta_v[1] * ey + pu.delta_v[2] * n) / pu.duration)
               for pu in scene.push]
     stim = None
     if scene.stimulus:
+        import jax.numpy as jnp
+
         src = source_arrays(scene)
 
-        def stim(model, xq, t):
-            c, d = model.sections(xq)
-            s = model.station.ravel()
-            e = point_eigenstrain(xq.reshape(-1, 3), c[s], d[s], model.s_frac.ravel(), t, src,
-                                  R, np)
-            return e.reshape(xq.shape[:2])
+        def stim(points, centres, axes, s_frac, t):
+            return point_eigenstrain(points, centres, axes, s_frac, t, src, R, jnp)
 
     model = DynamicModel(lab, mat, rod.density, gravity, R, law=law, stimulus=stim,
                          response_time=rod.response_time, pushes=pushes,
-                         n_circ=int(st["contact_points"]))
+                         n_circ=int(st["contact_points"]),
+                         eigenstrain_tangent=bool(st["eigenstrain_tangent"]))
     model.reference_mesh = ref
     return model, st
 
@@ -179,7 +181,7 @@ def _control(scene: Scene, model, st):
     F = max(weight, bend, push, 1e-9 * rod.youngs_modulus * rod.radius**2)
     return StepControl(dt=min(dt0, dt_max), dt_min=1e-4 * min(dt0, dt_max), dt_max=dt_max,
                        rtol=st["rtol"], force_scale=F, length_scale=rod.radius,
-                       max_travel=st["max_travel"])
+                       max_travel=st["max_travel"], error_tolerance=st["step_tolerance"])
 
 
 def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,

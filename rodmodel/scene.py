@@ -208,8 +208,14 @@ class Fem3dSettings:
                             "normal penalty")
     contact_points: int = field(default=8, metadata=dict(
         doc="contact sample points around each lateral facet"))
-    max_travel: float = _q(0.05, "", gt=0.0, le=1.0, doc="largest nodal travel per step as a "
-                           "fraction of R")
+    contact_damping: float = _q(1.0, "", ge=0.0, doc="normal contact damping as a fraction "
+                                "of critical (the rod section on its contact strip)")
+    step_tolerance: float = _q(1e-3, "", gt=0.0, lt=1.0, doc="local displacement error per "
+                               "time step as a fraction of R (sets the step size)")
+    max_travel: float = _q(0.5, "", gt=0.0, le=1.0, doc="largest nodal travel per step as a "
+                           "fraction of R (a cap; the error tolerance sets the step)")
+    eigenstrain_tangent: bool = field(default=False, metadata=dict(
+        doc="exact Newton: put d eps/d u into the 3D tangent (GMRES); measured not to pay"))
     checkpoint_every: int = field(default=10, metadata=dict(doc="outputs between checkpoints"))
     write_fields: bool = field(default=True, metadata=dict(doc="write ParaView fields (VTU)"))
     field_every: int = field(default=1, metadata=dict(doc="outputs between field files"))

@@ -105,8 +105,12 @@ def disk_depth(q, g, obliquity, radius, xp=np):
     Points outside the disk get depth 0 (they are at or above the surface).
     """
     qg = xp.sum(q * g, axis=-1)
-    disc = xp.maximum(radius**2 - xp.sum(q * q, axis=-1) + qg**2, 0.0)
-    chord = xp.maximum(xp.sqrt(disc) - qg, 0.0)
+    disc = radius**2 - xp.sum(q * q, axis=-1) + qg**2
+    inside = disc > 0.0
+    # sqrt only where positive: its derivative at 0 is infinite, and forward-mode
+    # AD (fem3d's Newton step) would turn inf * 0 into NaN for points off the disk
+    root = xp.where(inside, xp.sqrt(xp.where(inside, disc, 1.0)), 0.0)
+    chord = xp.maximum(root - qg, 0.0)
     return chord / xp.maximum(obliquity, 1e-12)
 
 

@@ -40,13 +40,15 @@ def test_penalty_from_the_weight_gives_the_target_penetration():
     assert law.k_n * (4 / 3) * math.sqrt(2 * R) * delta**1.5 == pytest.approx(q, rel=1e-12)
 
 
-@pytest.mark.parametrize("case", ["stick", "slip", "mixed"])
+@pytest.mark.parametrize("case", ["stick", "slip", "mixed", "mixed-damped"])
 def test_contact_tangent_matches_finite_differences(case):
     mesh, cs = _surface()
     n = np.array([0.0, -math.sin(0.2), math.cos(0.2)])
-    mu = {"stick": 5.0, "slip": 0.05, "mixed": 0.4}[case]
+    mu = {"stick": 5.0, "slip": 0.05, "mixed": 0.4, "mixed-damped": 0.4}[case]
     k = 1e9
-    law = ContactLaw(n, k, 2e-7, mu, k)
+    # the dashpot: c_n dg/dt comparable to the spring over the step's gap change
+    c_n, dt = (1e9 * 1e-4, 1e-4) if case == "mixed-damped" else (0.0, None)
+    law = ContactLaw(n, k, 2e-7, mu, k, c_n)
     rng = np.random.default_rng(3)
     x0 = mesh.p.T.copy()
     # sink the rod by ~R/100 below the tilted plane, sheared a little
@@ -54,17 +56,17 @@ def test_contact_tangent_matches_finite_differences(case):
     x_prev = x + 3e-6 * rng.standard_normal(x0.shape)
     tau0 = ContactState(1e3 * rng.standard_normal((cs.nf, cs.npts, 3)))
     tau0 = ContactState(tau0.tau - (tau0.tau @ n)[..., None] * n)
-    r0, Kd, tau, p, g = cs.evaluate(x, x_prev, tau0, law)
+    r0, Kd, tau, p, g = cs.evaluate(x, x_prev, tau0, law, dt=dt)
     assert (p > 0).sum() > 4
-    if case == "mixed":
+    if case.startswith("mixed"):
         lim = mu * p
         tn = np.linalg.norm(tau, axis=-1)
         act = p > 1e-3 * p.max()
         assert np.any((tn < 0.999 * lim) & act) and np.any((tn > 0.999 * lim) & act)
     K = kn.to_csr(Kd, cs_pattern(mesh))
     d = 1e-8 * rng.standard_normal(x.shape)
-    rp = cs.evaluate(x + d, x_prev, tau0, law)[0]
-    rm = cs.evaluate(x - d, x_prev, tau0, law)[0]
+    rp = cs.evaluate(x + d, x_prev, tau0, law, dt=dt)[0]
+    rm = cs.evaluate(x - d, x_prev, tau0, law, dt=dt)[0]
     fd = (rp - rm) / 2
     assert np.linalg.norm(fd - K @ d.ravel()) < 1e-5 * np.linalg.norm(fd)
 

@@ -111,3 +111,39 @@ def test_free_rod_takes_the_section_integral_curvature():
     kappa_rod = section_factors(1.0)[1][0] * abs(amp) / (0.5e-3)
     assert 1 / rho == pytest.approx(kappa_rod, rel=0.03)
     assert zc > mid[:, 2].mean()  # centre of curvature above: concave toward the light
+
+
+def test_eigenstrain_coupling_matches_finite_differences():
+    """The Newton step's eigenstrain term (d f / d eps)(d eps / d u) du, a JAX
+    forward-mode product, against central differences of the condensed internal
+    force when only the eigenstrain follows u + h du (light from 60 deg, a
+    rolled and bent state, so every part of the depth profile moves)."""
+    from rodmodel import load_scene
+    from rodmodel.scene import with_updates
+    from fem3d.simulate import build_model
+
+    scene = with_updates(load_scene("light-angle"), {"rod.length": "3 mm",
+                                                     "fem3d.eigenstrain_tangent": True})
+    model, _ = build_model(scene, MeshResolution(8, 1, 6))
+    rng = np.random.default_rng(5)
+    X = model.mesh.p.T
+    c = np.array([0.0, 0.0, scene.rod.radius])
+    a = 0.7  # turn the section about the rod axis, bend it a little
+    Q = np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+    Xr = (X - c) @ Q.T + c
+    Xr[:, 2] += 20.0 * (X[:, 0] - X[:, 0].mean()) ** 2
+    u = (Xr - X).ravel() + 1e-7 * rng.standard_normal(model.ndof)
+    t = 1.0
+    eps = model.eigenstrain_field(u, t)
+    z = np.zeros((model.ne, 11, 3))
+    modes = kn.zero_state(model.ne, model.ndof)
+    for _ in range(30):  # converge the element modes at u
+        _, _, modes, Ec = model.assemble(u, modes, eps, z, z, 0.0)
+    du = 1e-6 * rng.standard_normal(model.ndof)
+    h = 1e-3
+    Rp = model.assemble(u, modes, model.eigenstrain_field(u + h * du, t), z, z, 0.0)[0]
+    Rm = model.assemble(u, modes, model.eigenstrain_field(u - h * du, t), z, z, 0.0)[0]
+    fd = (Rp - Rm) / (2 * h)
+    jvp = model.eigenstrain_coupling(u, t, Ec, du)
+    assert np.linalg.norm(fd) > 0
+    assert np.linalg.norm(jvp - fd) < 1e-5 * np.linalg.norm(fd)

@@ -72,3 +72,23 @@ def test_cli_runs_a_short_scene(capsys, tmp_path):
     out = capsys.readouterr().out
     assert "mean velocity" in out and "3D mesh" in out
     assert json.loads((tmp_path / "r" / "summary.json").read_text())["status"] == "completed"
+
+
+@pytest.mark.parametrize("name", sorted(__import__("rodmodel.scene", fromlist=["catalogue"])
+                                        .catalogue()))
+def test_every_catalogue_scene_starts_in_3d(name):
+    """Each scene of the paper's catalogue, as shipped (stimulus schedules,
+    masks, pushes, inclines, response times), is accepted by the 3D model and
+    steps through its first 6 ms with finite, energy-bounded states (a small mesh
+    shared by all, so the kernels compile once; the full runs are reference
+    runs: ``stimroll fem NAME``)."""
+    from fem3d.mesh import MeshResolution
+    from fem3d.simulate import simulate
+    from rodmodel.scene import load_scene
+
+    scene = with_updates(load_scene(name), {"run.duration": 0.006, "run.output_interval": 0.002,
+                                            "run.stop_when_steady": False,
+                                            "fem3d.write_fields": False})
+    res = simulate(scene, mesh=MeshResolution(8, 1, 8))
+    assert res.status == "completed" and len(res.t) == 4
+    assert np.all(np.isfinite(res.x)) and res.steps >= 3

@@ -86,3 +86,33 @@ def test_schedule_and_mask():
     lit = mask_fraction(np.array([0.0, 0.5, 0.6]), np.array([0.5, 0.6, 1.0]),
                         np.array([[0.0, 2 / 3]]))
     assert lit[0] == pytest.approx([1.0, 1.0, (2 / 3 - 0.6) / 0.4])
+
+
+def test_point_field_derivative_is_finite_on_and_off_the_disk():
+    """fem3d's Newton step differentiates the pointwise field (forward mode): at
+    points on the lit rim, beside the disk (where the ray misses it) and inside,
+    the derivative must be finite, and inside it must match central differences."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # as both models run
+    import jax.numpy as jnp
+
+    scene = Scene(stimulus=(Source(kind="light", amplitude=-0.1, elevation=math.radians(60)),))
+    src = source_arrays(scene)
+    R = scene.rod.radius
+    axis = np.array([1.0, 0.0, 0.0])
+    # inside, beside the disk seen from the source (|q x g| > R), and on its silhouette
+    g = src.direction[0] - (src.direction[0] @ axis) * axis
+    side = np.cross(axis, g / np.linalg.norm(g))
+    pts = np.array([[0.0, 0.3 * R, -0.2 * R], 1.05 * R * side, R * side])
+
+    def field(p):
+        return point_eigenstrain(p, jnp.zeros_like(p), jnp.tile(axis, (3, 1)),
+                                 jnp.full(3, 0.5), 1.0, src, R, jnp)
+
+    d = np.array([[0.0, 1.0, 0.5]] * 3) * 1e-3 * R
+    tangent = np.asarray(jax.jvp(field, (jnp.asarray(pts),), (jnp.asarray(d),))[1])
+    assert np.all(np.isfinite(tangent))
+    fd = (np.asarray(field(jnp.asarray(pts + 1e-3 * d))) -
+          np.asarray(field(jnp.asarray(pts - 1e-3 * d)))) / 2e-3
+    assert tangent[0] == pytest.approx(fd[0], rel=1e-6)
