@@ -367,11 +367,6 @@ class DynamicModel:
         """Current nodal positions (n_nodes, 3)."""
         return self.mesh.p.T + u.reshape(-1, 3)
 
-    def quadrature_positions(self, u) -> np.ndarray:
-        """Current positions of the quadrature points (ne, nq, 3) (nodal interpolation)."""
-        Ue = u[self.edofs_np].reshape(self.ne, 8, 3)
-        return self.xq + np.einsum("qa,eai->eqi", self.N, Ue)
-
     def sections(self, xq_cur):
         """Section centres and unit axes (n_stations, 3) of the Gauss stations
         from current quadrature-point positions xq_cur (ne, nq, 3) (JAX,
