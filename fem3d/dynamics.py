@@ -209,46 +209,43 @@ class StepStats:
     krylov_iterations: int = 0
 
 
-def _viscous_piola(H, Hdot, mat):
-    """Kelvin-Voigt first Piola stress F S_v (3, 3) at one point from H = F - I
-    and its rate (module doc of :mod:`fem3d.kernels`)."""
-    F = jnp.eye(3) + H
-    FtFd = F.T @ Hdot
-    Ed = 0.5 * (FtFd + FtFd.T)
-    Sv = mat.beta * (mat.lam * jnp.trace(Ed) * jnp.eye(3) + 2.0 * mat.mu * Ed)
-    return F @ Sv
-
-
 def _dyn_system(visc: bool, eps_jacobian: bool):
     """Element system elastic + Kelvin-Voigt viscous at the Newmark rate
     qdot = c (q - q_n) + w; eargs = (eps, q_n, w), params = (mat, c); with
-    ``eps_jacobian`` also the elastic force per unit eigenstrain (33, nq) (the
-    viscous stress does not depend on the eigenstrain).
+    ``eps_jacobian`` also the force per unit eigenstrain (33, nq) (elastic and
+    viscous: the viscous stress is measured in the eigenstrained configuration).
 
     The viscous part is structured like the elastic one: per quadrature point
-    P_v(H, c (H - H_n) + W) with its 9 x 9 total derivative from jax.jacfwd,
-    contracted with the shape gradients (same result as
-    :func:`fem3d.kernels.element_viscous_residual` and its jacfwd, much cheaper)."""
+    P_v(H, c (H - H_n) + W, eps) (:func:`fem3d.kernels.viscous_piola`) with its
+    9 x 9 total derivative from jax.jacfwd, contracted with the shape gradients
+    (same result as :func:`fem3d.kernels.element_viscous_residual` and its
+    jacfwd, much cheaper)."""
     def system(q, geo, eargs, params):
         eps, qn, w = eargs
         mat, c = params
         out = kn.element_elastic_system(q, geo, eps, mat, True, eps_jacobian)
         r, K = out[0], out[1]
+        rest = tuple(out[2:])
         if visc:
             B = geo.B
             H = jnp.einsum("ai,qak->qik", q, B)
             Hn = jnp.einsum("ai,qak->qik", qn, B)
             W = jnp.einsum("ai,qak->qik", w, B)
-            pv = lambda H_, Hn_, W_: _viscous_piola(H_, c * (H_ - Hn_) + W_, mat)
-            P = jax.vmap(pv)(H, Hn, W)
-            D = jax.vmap(jax.jacfwd(pv))(H, Hn, W)  # (nq, 3, 3, 3, 3)
+            I = jnp.eye(3)
+            pv = lambda H_, Hn_, W_, e_: kn.viscous_piola(I + H_, c * (H_ - Hn_) + W_, e_, mat)
+            P = jax.vmap(pv)(H, Hn, W, eps)
+            D = jax.vmap(jax.jacfwd(pv))(H, Hn, W, eps)  # (nq, 3, 3, 3, 3)
             wd = geo.wdet
             rv = jnp.einsum("q,qik,qak->ai", wd, P, B)
             Kv = jnp.einsum("q,qak,qikjl,qbl->aibj", wd, B, D, B)
             n = 3 * kn.N_Q
             r = r + rv.reshape(n)
             K = K + Kv.reshape(n, n)
-        return (r, K) + tuple(out[2:])
+            if eps_jacobian:
+                De = jax.vmap(jax.jacfwd(pv, argnums=3))(H, Hn, W, eps)  # (nq, 3, 3)
+                Ev = jnp.einsum("q,qik,qak->aiq", wd, De, B).reshape(n, -1)
+                rest = (rest[0] + Ev,) + rest[1:]
+        return (r, K) + rest
     return system
 
 
@@ -270,6 +267,15 @@ def _assembler(visc: bool, eps_jacobian: bool):
 def _energy(u, alpha, geometry, edofs, eps, mat):
     q = jnp.concatenate([u[edofs].reshape(-1, kn.N_NODES, 3), alpha], axis=1)
     return jnp.sum(jax.vmap(kn.element_energy, in_axes=(0, 0, 0, None))(q, geometry, eps, mat))
+
+
+_energy_eps = jax.jit(jax.grad(_energy, argnums=4))
+
+
+@jax.jit
+def _viscous_forces(q, qd, geometry, mat, eps):
+    return jax.vmap(kn.element_viscous_residual, in_axes=(0, 0, 0, None, 0))(
+        q, qd, geometry, mat, eps)
 
 
 class DynamicModel:
@@ -354,6 +360,8 @@ class DynamicModel:
         self.n_layers = mesh.nvertices // ns
         if stimulus is not None:
             self._field = jax.jit(self._field_at)
+            self._field_rate = jax.jit(
+                lambda u, v, t: jax.jvp(self._field_at, (u, t), (v, jnp.ones_like(t)))[1])
 
             def coupling(u, t, Ec, du):
                 de = jax.jvp(lambda u_: self._field_at(u_, t), (u,), (du,))[1]
@@ -448,6 +456,52 @@ class DynamicModel:
     def potential_energy(self, u) -> float:
         """-f_ext . x of the constant gravity field (J), relative to the reference."""
         return -float(self.M @ np.tile(self.gravity, self.ndof // 3) @ u)
+
+    def power_budget(self, state: "DynState") -> dict:
+        """Where the mechanical energy comes from and goes at one state (W),
+        the rod model's budget (:func:`rodmodel.rod.power_budget`) in 3D:
+
+        stimulus  dW/d eps . d eps/dt, the power of the elastic stresses on the
+                  rate of the eigenstrain (the drive: the Eulerian field moves
+                  through the turning material, d eps/dt = (d field/d u) v,
+                  or the material relaxes toward it over tau_r);
+        viscous   Kelvin-Voigt dissipation qdot . r_v (nodal and mode rates),
+                  >= 0;
+        contact   power of the ground's pressure, dashpot and friction on the
+                  contact points (negative: friction and impact losses);
+        push      power of the pushes' body forces.
+        d/dt (kinetic + elastic + gravitational) = stimulus - viscous + contact
+        + push, up to the integrator's own (generalized-alpha) dissipation."""
+        u, v = jnp.asarray(state.u), jnp.asarray(state.v)
+        eps = jnp.asarray(state.eps)
+        stimulus = 0.0
+        if self.stimulus is not None:
+            if self.response_time > 0:
+                rate = (self._field(u, float(state.t)) - eps) / self.response_time
+            else:
+                # schedule and motion: d field/dt + (d field/d u) v
+                rate = self._field_rate(u, v, jnp.asarray(float(state.t)))
+            dW = _energy_eps(u, state.modes.alpha, self.geometry, self.edofs, eps, self.mat)
+            stimulus = float(jnp.sum(dW * rate))
+        viscous = 0.0
+        if self.visc:
+            mv = jnp.asarray(state.mode_v).reshape(self.ne, kn.N_MODES, 3)
+            q = jnp.concatenate([u[self.edofs].reshape(self.ne, 8, 3), state.modes.alpha], axis=1)
+            qd = jnp.concatenate([v[self.edofs].reshape(self.ne, 8, 3), mv], axis=1)
+            viscous = float(jnp.sum(_viscous_forces(q, qd, self.geometry, self.mat, eps) * qd))
+        contact = 0.0
+        if self.contact is not None:
+            # forces at the state, the dashpot on the current gap rate: previous
+            # positions a short time h back along the velocity
+            vmax = float(np.max(np.abs(state.v))) + 1e-300
+            h = 1e-6 * self.radius / vmax
+            x = self.positions(state.u)
+            Rc, *_ = self.contact.evaluate(x, x - h * state.v.reshape(-1, 3), state.contact,
+                                           self.law, dt=h)
+            contact = -float(Rc @ state.v)
+        a_push = self.acceleration_field(state.t) - self.gravity
+        push = float((self.M @ np.tile(a_push, self.ndof // 3)) @ state.v)
+        return dict(stimulus=stimulus, viscous=viscous, contact=contact, push=push)
 
     # ----------------------------------------------------------- assembly
     def assemble(self, u, modes, eps, qn, w, c):

@@ -29,9 +29,21 @@ Conventions (SI units; shapes use ne = elements, nq = 8 quadrature points):
   neo-Hookean psi(F) = mu/2 (tr C - 3) - mu ln J + lam/2 (ln J)^2
   (C = F^T F, J = det F), which linearises to isotropic linear elasticity with
   Young's modulus E and Poisson ratio nu (mu, lam the Lame constants).
-* Kelvin-Voigt damping: viscous 2nd Piola stress S_v = beta * C : dE/dt with
-  E = (C - I)/2 the Green-Lagrange strain of the total F (enhanced part
-  included) and C the small-strain elasticity tensor of (E, nu).
+* Kelvin-Voigt damping on the rate of the total strain (enhanced part
+  included), measured in the natural (eigenstrained) configuration of the
+  material point: Dbar = F_s^-T dE/dt F_s^-1 (E = (C - I)/2 the Green-Lagrange
+  strain of the total F), Sbar_v = beta * C : Dbar in that configuration and
+  S_v = J_s F_s^-1 Sbar_v F_s^-T in the reference one, C the small-strain
+  elasticity tensor of (E, nu).  Why there: the elastic law lives in the
+  natural configuration (W = J_s psi(F_s-free part)), so only there is the
+  ratio of viscous to elastic modulus beta at every point, i.e. beta is the
+  material's retardation time, as in the rod model's linear law
+  (n = S (sigma - sigma*) + beta S dsigma/dt).  With the plain reference-
+  configuration law beta C : dE/dt that ratio is beta lambda_s^4 / J_s along
+  a fibre of eigenstretch lambda_s: 0.44 beta on the surface of the paper's
+  rods lit at alpha_t0 = -0.19 (a free lit rod then bent 25% faster than the
+  rod model and the 3D light-angle rod rolled 3x faster); at small eigenstrain
+  the two are the same.
 * Tangents come from JAX (hessian of the element energy / jacfwd of the
   element residual), never from finite differences.
 """
@@ -55,6 +67,7 @@ __all__ = [
     "element_geometry", "element_dofs", "sparse_pattern", "quadrature_points",
     "deformation_gradient", "stimulus_stretch", "strain_energy_density",
     "element_energy", "element_elastic_system", "element_elastic_residual", "jacfwd_system", "element_viscous_residual",
+    "viscous_piola",
     "make_assembler", "det3", "assemble_elastic", "to_csr", "gravity_load",
     "first_piola", "zero_alpha", "ModeState", "zero_state", "N_MODES", "quadrature_deformation",
     "quadrature_stress", "assemble_elastic_plain",
@@ -364,21 +377,33 @@ def jacfwd_system(element_residual: Callable) -> Callable:
     return system
 
 
-def element_viscous_residual(q, qdot, geo, mat: Material):
+def viscous_piola(F, Fdot, eps, mat: Material):
+    """Kelvin-Voigt first Piola stress F S_v (..., 3, 3) (Pa) at points with
+    deformation gradient F, its rate Fdot (1/s) and eigenstrain eps (...)
+    (module doc: the total strain rate in the natural configuration)."""
+    inv, Js = _stimulus_inverse(eps, mat.nu_s)
+    FtFd = jnp.einsum("...ki,...kl->...il", F, Fdot)
+    Ed = 0.5 * (FtFd + jnp.swapaxes(FtFd, -1, -2))
+    Db = inv[..., :, None] * Ed * inv[..., None, :]
+    tr = jnp.trace(Db, axis1=-2, axis2=-1)
+    Sb = mat.beta * (mat.lam * tr[..., None, None] * jnp.eye(3) + 2.0 * mat.mu * Db)
+    Sv = (Js[..., None, None] * inv[..., :, None]) * Sb * inv[..., None, :]
+    return jnp.einsum("...ik,...kl->...il", F, Sv)
+
+
+def element_viscous_residual(q, qdot, geo, mat: Material, eps=None):
     """Kelvin-Voigt viscous force (11, 3) (N) of one element.
 
-    S_v = beta (lam tr(Edot) I + 2 mu Edot), Edot = sym(F^T Fdot), F from q and
-    Fdot = qdot^T B (qdot (11, 3) in m/s, including the mode rates), geo one
-    element's :class:`ElementGeometry`; the force is
-    r[a, i] = sum_q wdet (F S_v)_{iK} B_{aK}."""
+    F from q and Fdot = qdot^T B (qdot (11, 3) in m/s, including the mode
+    rates), geo one element's :class:`ElementGeometry`, eps (nq,) the material
+    eigenstrain (None: zero); the force is r[a, i] = sum_q wdet P_v[q, i, K]
+    B[q, a, K] with P_v = :func:`viscous_piola`.  Its power qdot . r is the
+    element's dissipation (W), >= 0."""
     B, wdet = geo.B, geo.wdet
     F = deformation_gradient(q, B)
     Fdot = jnp.einsum("ai,qak->qik", qdot, B)
-    FtFd = jnp.einsum("qik,qil->qkl", F, Fdot)
-    Ed = 0.5 * (FtFd + jnp.swapaxes(FtFd, -1, -2))
-    tr = jnp.trace(Ed, axis1=-2, axis2=-1)
-    Sv = mat.beta * (mat.lam * tr[:, None, None] * jnp.eye(3) + 2.0 * mat.mu * Ed)
-    P = jnp.einsum("qik,qkl->qil", F, Sv)
+    eps = jnp.zeros(B.shape[0]) if eps is None else eps
+    P = viscous_piola(F, Fdot, eps, mat)
     return jnp.einsum("q,qil,qal->ai", wdet, P, B)
 
 

@@ -44,6 +44,9 @@ from rodmodel.scene import Scene, SceneError, ground_frame
 __all__ = ["Fem3dResult", "Fem3dError", "build_model", "simulate", "check_supported",
            "settings", "write_run"]
 
+_POWER_KEYS = ("stimulus", "viscous", "contact", "push")
+
+
 def settings(scene: Scene) -> dict:
     """Numerical settings (scene.fem3d) as a dict."""
     return dataclasses.asdict(scene.fem3d)
@@ -60,6 +63,7 @@ class Fem3dResult:
     x: np.ndarray                # (n, M, 3) centreline (node-layer centres), m
     spin_rate: np.ndarray        # (n,) rad/s about the rod axis
     kinetic: np.ndarray          # (n,) J
+    power_records: dict = field(default_factory=dict)  # (n,) arrays, W (DynamicModel.power_budget)
     mesh_info: dict = field(default_factory=dict)
     status: str = "completed"    # completed | steady | failed
     message: str = ""
@@ -75,7 +79,22 @@ class Fem3dResult:
         return self.spin_rate
 
     def trajectory_arrays(self) -> dict:
-        return dict(t=self.t, x=self.x, spin=self.spin_rate, kinetic=self.kinetic)
+        return dict(t=self.t, x=self.x, spin=self.spin_rate, kinetic=self.kinetic,
+                    **{f"power_{k}": v for k, v in self.power_records.items()})
+
+    def power(self) -> dict:
+        """The power budget of every recorded state (W), (n,) arrays with the
+        rod model's keys (:meth:`fem3d.dynamics.DynamicModel.power_budget`):
+        stimulus (the drive), viscous (>= 0, lost), contact, push."""
+        return dict(self.power_records)
+
+    def mean_power(self) -> dict:
+        """The power budget (W) averaged over the last steady window."""
+        from rodmodel.measures import window_mean
+
+        if not self.power_records:
+            return {}
+        return window_mean(self.t, self.power_records, self.scene.run.steady_window)
 
     def summary(self) -> dict:
         try:
@@ -89,6 +108,7 @@ class Fem3dResult:
             "compile_time_s": self.compile_time, "run_time_s": self.run_time,
             "steps": self.steps, "rejected_steps": self.rejected_steps,
             **self.mesh_info, "solver": self.stats, **self.measures,
+            "power_W": self.mean_power(),
         }
 
 
@@ -209,7 +229,7 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
         out is not None and st["write_fields"]) else None
     ck = out / "checkpoint.npz" if out is not None else None
 
-    rec_t, rec_x, rec_spin, rec_ke = [], [], [], []
+    rec_t, rec_x, rec_spin, rec_ke, rec_pw = [], [], [], [], []
     k0 = 0
     if resume and ck is not None and ck.exists():
         d = dict(np.load(ck, allow_pickle=False))
@@ -218,6 +238,9 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
         ctrl.dt = float(d["dt"])
         rec_t, rec_x = list(d["rec_t"]), list(d["rec_x"])
         rec_spin, rec_ke = list(d["rec_spin"]), list(d["rec_ke"])
+        # checkpoints before 2026-12-12 have no power records: NaN for those
+        rec_pw = list(d["rec_power"]) if "rec_power" in d else [
+            np.full(len(_POWER_KEYS), np.nan)] * len(rec_t)
         if writer is not None:
             writer.entries = [tuple(e) for e in json.loads(str(d["pvd"]))]
     else:
@@ -230,6 +253,8 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
         rec_x.append(model.centreline(s.u))
         rec_spin.append(model.spin(s.u, s.v))
         rec_ke.append(model.kinetic_energy(s.v))
+        pw = model.power_budget(s)
+        rec_pw.append(np.array([pw[k] for k in _POWER_KEYS]))
 
     if not rec_t:
         record(state)
@@ -263,7 +288,7 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
         if bar is not None:
             bar.update(state.t - bar.n)
         if ck is not None and ((k + 1) % int(st["checkpoint_every"]) == 0):
-            _checkpoint(ck, state, k + 1, ctrl.dt, rec_t, rec_x, rec_spin, rec_ke, writer)
+            _checkpoint(ck, state, k + 1, ctrl.dt, rec_t, rec_x, rec_spin, rec_ke, rec_pw, writer)
         if run.stop_when_steady and len(rec_t) > 3:
             if steady_change(np.array(rec_t), np.array(rec_x), scene) < run.steady_tolerance:
                 status, message = "steady", f"velocity steady at t = {state.t:.4g} s"
@@ -271,12 +296,14 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
     if bar is not None:
         bar.close()
     if ck is not None and status != "failed":
-        _checkpoint(ck, state, len(rec_t) - 1, ctrl.dt, rec_t, rec_x, rec_spin, rec_ke, writer)
+        _checkpoint(ck, state, len(rec_t) - 1, ctrl.dt, rec_t, rec_x, rec_spin, rec_ke, rec_pw,
+                    writer)
     integ.fact.release()
     stats = integ.stats
     res = Fem3dResult(
         scene=scene, t=np.array(rec_t), x=np.array(rec_x), spin_rate=np.array(rec_spin),
         kinetic=np.array(rec_ke),
+        power_records={k: np.array(rec_pw)[:, i] for i, k in enumerate(_POWER_KEYS)},
         mesh_info=dict(n_elements=int(model.ne), n_nodes=int(model.ndof // 3), n_dofs=int(model.ndof),
                        mesh=str(st["mesh"] if mesh is None else mesh)),
         status=status, message=message, compile_time=compile_time,
@@ -298,12 +325,12 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
     return res
 
 
-def _checkpoint(path, state, k, dt, rec_t, rec_x, rec_spin, rec_ke, writer):
+def _checkpoint(path, state, k, dt, rec_t, rec_x, rec_spin, rec_ke, rec_pw, writer):
     tmp = path.with_suffix(".tmp.npz")
     pvd = json.dumps(writer.entries if writer is not None else [])
     np.savez(tmp, **state.arrays(), k=np.int64(k), dt=np.float64(dt), rec_t=np.array(rec_t),
              rec_x=np.array(rec_x), rec_spin=np.array(rec_spin), rec_ke=np.array(rec_ke),
-             pvd=np.array(pvd))
+             rec_power=np.array(rec_pw), pvd=np.array(pvd))
     tmp.replace(path)
 
 

@@ -125,3 +125,16 @@ def energy_scale(scene: Scene, mass: float | None = None) -> float:
     bend = r.youngs_modulus * r.second_moment * (amp / r.radius) ** 2 * r.length
     push = sum(0.5 * m * float(np.dot(pu.delta_v, pu.delta_v)) for pu in scene.push)
     return m * g_eff * r.length + bend + push
+
+
+def window_mean(t: np.ndarray, series: dict, window: float) -> dict:
+    """Time averages (trapezoid) of each (n,) array in ``series`` over the last
+    ``window`` seconds of the records t (n,) (s); the last value if the window
+    holds one record.  Both models' summaries average their power budgets so."""
+    if len(t) < 2:
+        return {}
+    last = t >= t[-1] - window
+    span = t[last][-1] - t[last][0]
+    if span <= 0:
+        return {k: float(v[-1]) for k, v in series.items()}
+    return {k: float(np.trapezoid(np.asarray(v)[last], t[last]) / span) for k, v in series.items()}

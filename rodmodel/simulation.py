@@ -119,14 +119,11 @@ class RodResult:
     def mean_power(self) -> dict:
         """The power budget (W) averaged over the last steady window: what drives the
         rolling (stimulus) and where it goes (viscous, contact: friction and impacts)."""
+        from .measures import window_mean
+
         if len(self.t) < 2:
             return {}
-        P = self.power()
-        last = self.t >= self.t[-1] - self.scene.run.steady_window
-        span = self.t[last][-1] - self.t[last][0]
-        if span <= 0:
-            return {k: float(v[-1]) for k, v in P.items()}
-        return {k: float(np.trapezoid(v[last], self.t[last]) / span) for k, v in P.items()}
+        return window_mean(self.t, self.power(), self.scene.run.steady_window)
 
 
 def simulate(scene: Scene, progress: bool = False) -> RodResult:

@@ -34,4 +34,8 @@ def test_compare_unlit_incline_both_models_agree(tmp_path, capsys):
     # tolerance: the sum of the two models' own errors against the closed form (2% + 3%)
     # plus the contact settling at the start, which the two models resolve differently
     assert abs(rows["mean_velocity"]["relative_difference"]) < 0.06
+    # both power budgets are reported: unlit, nothing drives; the ground does work
+    for model in ("rod", "fem3d"):
+        assert rows["power_stimulus"][model] == 0.0
+        assert rows["power_viscous"][model] >= 0.0
     assert (tmp_path / "c" / "compare.png").stat().st_size > 0

@@ -113,6 +113,54 @@ def test_free_rod_takes_the_section_integral_curvature():
     assert zc > mid[:, 2].mean()  # centre of curvature above: concave toward the light
 
 
+def _kelvin_voigt_creep(t, beta, ramp):
+    """Fraction of the final strain that a Kelvin-Voigt solid (retardation time
+    beta) has reached at t under a load ramped linearly over ``ramp``:
+    e + beta de/dt = min(t / ramp, 1)."""
+    def up(t):
+        return (t - beta * (1.0 - math.exp(-t / beta))) / ramp
+    if t <= ramp:
+        return up(t)
+    a = math.exp(-(t - ramp) / beta)
+    return up(ramp) * a + (1.0 - a)
+
+
+def test_free_rod_creeps_into_its_bend_with_the_kelvin_voigt_time():
+    """Light from above switched on over 5 ms, small amplitude, no ground and
+    no gravity, beta = 10 ms (overdamped: the bending period is ~1 ms): the
+    curvature of the middle half follows the Kelvin-Voigt creep
+    kappa(t) = kappa* c(t) of the closed form, c from _kelvin_voigt_creep,
+    kappa* the section-integral curvature (measured 1.6% behind at 8 ms: the
+    finite-strain law's rate depends on the elastic stretch)."""
+    from rodmodel.scene import Scene, scene_from_dict, scene_to_dict, with_updates
+    from rodmodel.stimulus import section_factors
+    from fem3d.simulate import simulate
+
+    amp, beta = -0.01, 0.01
+    scene = with_updates(Scene(), {
+        "rod.length": "6 mm", "rod.diameter": "1 mm", "rod.density": 1000.0,
+        "rod.youngs_modulus": "1 MPa", "rod.poisson_ratio": 0.3, "damping.time": beta,
+        "ground.enabled": False, "ground.gravity": 0.0, "run.duration": 0.02,
+        "run.output_interval": 0.004, "run.stop_when_steady": False})
+    sd = scene_to_dict(scene, units=False)
+    sd.update({"name": "creep", "stimulus": [{"kind": "light", "amplitude": amp,
+                                              "elevation": math.pi / 2,
+                                              "schedule": [[0.0, 0.0], [0.005, 1.0]]}]})
+    res = simulate(scene_from_dict(sd), mesh=MeshResolution(16, 2, 12))
+    kappa_star = section_factors(1.0)[1][0] * abs(amp) / 0.5e-3
+    for t in (0.008, 0.012, 0.02):
+        i = int(np.argmin(np.abs(res.t - t)))
+        c = res.x[i]
+        m = c.shape[0]
+        mid = c[m // 4: m - m // 4]
+        x, z = mid[:, 0], mid[:, 2]
+        A = np.stack([x, z, np.ones_like(x)], axis=1)
+        sol, *_ = np.linalg.lstsq(A, x**2 + z**2, rcond=None)
+        rho = math.sqrt(sol[2] + (sol[0] / 2) ** 2 + (sol[1] / 2) ** 2)
+        assert 1 / rho == pytest.approx(kappa_star * _kelvin_voigt_creep(res.t[i], beta, 0.005),
+                                        rel=0.03)
+
+
 def test_eigenstrain_coupling_matches_finite_differences():
     """The Newton step's eigenstrain term (d f / d eps)(d eps / d u) du, a JAX
     forward-mode product, against central differences of the condensed internal
@@ -147,3 +195,40 @@ def test_eigenstrain_coupling_matches_finite_differences():
     jvp = model.eigenstrain_coupling(u, t, Ec, du)
     assert np.linalg.norm(fd) > 0
     assert np.linalg.norm(jvp - fd) < 1e-5 * np.linalg.norm(fd)
+
+
+def test_power_budget_closes_in_3d():
+    """Light from 60 deg on a short rod lying on the ground, with Kelvin-Voigt
+    damping, friction and contact: the change of kinetic + elastic +
+    gravitational energy equals the time integral of the budget
+    (DynamicModel.power_budget: drive - viscous + contact, computed from each
+    state independently of the step's residual), with the trapezoidal rule
+    (rho_inf = 1) so that the integrator adds no dissipation of its own."""
+    from rodmodel import load_scene
+    from rodmodel.scene import with_updates
+    from fem3d.simulate import _control, build_model
+
+    scene = with_updates(load_scene("light-angle"), {"rod.length": "3 mm"})
+    model, st = build_model(scene, MeshResolution(8, 1, 6))
+    ctrl = _control(scene, model, st)
+    ctrl.dt_max = 2.5e-4
+    integ = Integrator(model, ctrl, GeneralizedAlpha(1.0))
+    s = model.initial_state(0.0)
+
+    def energy(s):
+        return (model.kinetic_energy(s.v) + model.elastic_energy(s.u, s.modes, s.eps)
+                + model.potential_energy(s.u))
+
+    t, E, P = [0.0], [energy(s)], [model.power_budget(s)]
+    for k in range(1, 121):
+        s = integ.advance(s, k * 2.5e-4)
+        t.append(s.t)
+        E.append(energy(s))
+        P.append(model.power_budget(s))
+    P = {k: np.array([p[k] for p in P]) for k in P[0]}
+    net = P["stimulus"] - P["viscous"] + P["contact"] + P["push"]
+    work = np.concatenate([[0.0], np.cumsum(0.5 * (net[1:] + net[:-1]) * np.diff(t))])
+    drive = np.trapezoid(P["stimulus"], t)
+    assert drive > 0 and np.all(P["viscous"] >= 0)
+    assert np.abs(P["contact"]).max() > 0.01 * np.abs(net).max()  # the ground takes part
+    assert np.abs((np.array(E) - E[0]) - work).max() < 0.005 * drive  # measured 3e-4

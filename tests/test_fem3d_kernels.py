@@ -184,3 +184,23 @@ def test_material_validation():
         kn.material(-1.0, 0.3)
     m = kn.material(E, 0.3)
     assert 2 * m.mu * (1 + 0.3) == pytest.approx(E)
+
+
+@pytest.mark.parametrize("eps,nu_s", [(-0.19, 0.5), (-0.19, 0.0), (0.1, -1.0)])
+def test_kelvin_voigt_time_is_beta_at_any_eigenstrain(eps, nu_s):
+    """At the natural (stress-free) state F = F_s of a point with eigenstrain
+    eps, the viscous tangent dP_v/dFdot is beta times the elastic tangent
+    dP/dF of the energy W = J_s psi(F F_s^-1), component by component: beta
+    is the material's retardation time however strongly it is lit (the rod
+    model's law); a reference-configuration law beta C : dE/dt would give
+    beta lambda_s^4 / J_s along the axis instead (0.44 beta at eps = -0.19)."""
+    import jax
+
+    mat = kn.material(E, 0.3, nu_s=nu_s, beta=0.07)
+    Fs = kn.stimulus_stretch(eps, nu_s)
+    elastic = jax.jacfwd(jax.grad(lambda F: kn.strain_energy_density(F, eps, mat)))(Fs)
+    viscous = jax.jacfwd(lambda Fd: kn.viscous_piola(Fs, Fd, np.asarray(eps), mat))(
+        np.zeros((3, 3)))
+    assert np.abs(np.asarray(kn.first_piola(Fs, eps, mat))).max() < 1e-9 * E
+    np.testing.assert_allclose(np.asarray(viscous), mat.beta * np.asarray(elastic),
+                               rtol=1e-12, atol=1e-12 * E * mat.beta)

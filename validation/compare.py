@@ -21,6 +21,7 @@ from rodmodel.scene import Scene
 
 COMPARED = ("mean_velocity", "steady_velocity", "spin_rate", "heading_change",
             "radius_of_curvature")
+POWER = ("stimulus", "viscous", "contact")  # W, averaged over the last steady window
 
 
 def relative_difference(rod: float, ref: float) -> float:
@@ -41,6 +42,10 @@ def compare(scene: Scene, mesh: str | None = None, progress: bool = False,
                        out=None if out is None else Path(out) / "fem3d")
     rows = {k: {"rod": rod.measures.get(k, math.nan), "fem3d": fem.measures.get(k, math.nan)}
             for k in COMPARED}
+    # the power budgets over the last steady window: why each model rolls this fast
+    pr, pf = rod.mean_power(), fem.mean_power()
+    for k in POWER:
+        rows[f"power_{k}"] = {"rod": pr.get(k, math.nan), "fem3d": pf.get(k, math.nan)}
     for r in rows.values():
         r["relative_difference"] = relative_difference(r["rod"], r["fem3d"])
     table = {"scene": scene.name, "rod_run_time_s": rod.run_time,
@@ -81,7 +86,8 @@ def plot_paths(rod, fem, scene: Scene, path: Path) -> None:
 def print_table(table: dict) -> None:
     units = {"mean_velocity": ("mm/s", 1e3), "steady_velocity": ("mm/s", 1e3),
              "spin_rate": ("rad/s", 1.0), "heading_change": ("deg", 180 / math.pi),
-             "radius_of_curvature": ("mm", 1e3)}
+             "radius_of_curvature": ("mm", 1e3),
+             **{f"power_{k}": ("uW", 1e6) for k in POWER}}
     print(f"{'':22s}{'rod model':>12s}{'fem3d':>12s}{'difference':>12s}")
     for k, r in table["rows"].items():
         u, f = units[k]
