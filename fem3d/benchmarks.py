@@ -8,7 +8,12 @@
 * ``one-turn [--mesh PRESET] [--scene NAME]``: the light-angle scene (60 deg)
   from rest until the rod has turned once about its axis (the integrated spin
   reaches 2 pi): wall time, steps, Newton iterations, time per iteration and
-  per step, where the time goes, peak memory.
+  per step, where the time goes, peak memory;
+* ``convergence [--scene NAME] [--meshes coarse,medium,fine] [--out DIR]``:
+  the scene to steady on each mesh (one run directory per mesh under DIR,
+  checkpointed: run it again to resume an interrupted level), then the table of
+  steady velocities with the observed order and the Richardson-extrapolated
+  value (``DIR/convergence.md``, ``.json``).  Hours per level beyond coarse.
 """
 from __future__ import annotations
 
@@ -133,20 +138,118 @@ def one_turn(scene_name: str = "light-angle", mesh: str = "medium", max_time: fl
     return out
 
 
+def richardson(h, v):
+    """Observed order p and extrapolated value of a quantity v (3,) computed at
+    mesh sizes h (3,) (any decreasing sizes, not necessarily a constant ratio),
+    assuming v(h) = v0 + C h^p: solves (v0 - v1) / (v1 - v2) = (h0^p - h1^p) /
+    (h1^p - h2^p) for p in (0.25, 8) by bisection.  Returns (p, v0), or
+    (nan, nan) when the differences change sign or no p fits (the levels are
+    not in the asymptotic range: the table then says so)."""
+    h, v = np.asarray(h, float), np.asarray(v, float)
+    d1, d2 = v[0] - v[1], v[1] - v[2]
+    if not (np.all(np.isfinite(v)) and d1 * d2 > 0):
+        return math.nan, math.nan
+    target = d1 / d2
+
+    def ratio(p):
+        return (h[0] ** p - h[1] ** p) / (h[1] ** p - h[2] ** p)
+
+    lo, hi = 0.25, 8.0
+    if not (min(ratio(lo), ratio(hi)) <= target <= max(ratio(lo), ratio(hi))):
+        return math.nan, math.nan
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if (ratio(mid) - target) * (ratio(lo) - target) > 0:
+            lo = mid
+        else:
+            hi = mid
+    p = 0.5 * (lo + hi)
+    C = d2 / (h[1] ** p - h[2] ** p)
+    return p, float(v[2] - C * h[2] ** p)
+
+
+def convergence(scene_name: str = "light-angle", meshes=("coarse", "medium", "fine"),
+                out: str = "runs/convergence") -> dict:
+    """Steady velocity of ``scene_name`` on each mesh preset (module doc)."""
+    import json
+    from pathlib import Path
+
+    from rodmodel.output import jsonable
+    from rodmodel.scene import load_scene
+
+    from .mesh import PRESETS, resolve_mesh
+    from .simulate import Fem3dError, simulate
+
+    scene = load_scene(scene_name)
+    root = Path(out) / scene.name
+    rows = []
+    for mesh in meshes:
+        res_mesh = resolve_mesh(mesh, scene.rod.length, scene.rod.radius)
+        print(f"{scene.name} on {mesh} ({res_mesh.n_elements} hex) -> {root / mesh}", flush=True)
+        try:
+            res = simulate(scene, mesh=mesh, progress=True, out=root / mesh, resume=True)
+        except Fem3dError as err:
+            res = err.result
+        s = res.summary()
+        rows.append(dict(mesh=mesh, n_around=PRESETS[mesh][0], n_elements=s["n_elements"],
+                         n_dofs=s["n_dofs"], status=s["status"],
+                         simulated_s=s["simulated_time"],
+                         steady_velocity=s.get("steady_velocity", math.nan),
+                         mean_velocity=s.get("mean_velocity", math.nan),
+                         run_time_s=s["run_time_s"]))
+    table = dict(scene=scene.name, rows=rows)
+    done = [r for r in rows if r["status"] == "steady"]
+    if len(done) == 3:
+        p, v0 = richardson([2 * math.pi * scene.rod.radius / r["n_around"] for r in done],
+                           [r["steady_velocity"] for r in done])
+        table.update(observed_order=p, extrapolated_steady_velocity=v0)
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "convergence.json").write_text(json.dumps(jsonable(table), indent=2))
+    lines = [f"# {scene.name}: steady velocity against the 3D mesh", "",
+             "| mesh | hex | dofs | status | simulated (s) | steady (mm/s) | mean (mm/s) "
+             "| wall, this call (s) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['mesh']} | {r['n_elements']} | {r['n_dofs']} | {r['status']} | "
+                     f"{r['simulated_s']:.3g} | {r['steady_velocity'] * 1e3:.4g} | "
+                     f"{r['mean_velocity'] * 1e3:.4g} | {r['run_time_s']:.0f} |")
+    if "observed_order" in table:
+        p, v0 = table["observed_order"], table["extrapolated_steady_velocity"]
+        lines += ["", "extrapolated (Richardson, h = 2 pi R / n_around): "
+                  + ("not in the asymptotic range (differences change sign or no order fits)"
+                     if math.isnan(p) else f"{v0 * 1e3:.4g} mm/s, observed order {p:.2f}")]
+    else:
+        lines += ["", "extrapolation needs all three levels steady; run again to resume"]
+    (root / "convergence.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return table
+
+
 if __name__ == "__main__":
     import argparse
 
     ap = argparse.ArgumentParser(prog="python -m fem3d.benchmarks", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", nargs="*", default=["timing", "locking"],
-                    choices=["timing", "locking", "one-turn"])
+                    choices=["timing", "locking", "one-turn", "convergence"])
     ap.add_argument("--mesh", default="medium", help="mesh preset for one-turn")
-    ap.add_argument("--scene", default="light-angle", help="scene for one-turn")
+    ap.add_argument("--scene", default="light-angle", help="scene for one-turn, convergence")
+    ap.add_argument("--meshes", default="coarse,medium,fine",
+                    help="comma-separated mesh presets for convergence (three for the "
+                         "extrapolation)")
+    ap.add_argument("--out", default="runs/convergence", help="run folder for convergence")
     args = ap.parse_args()
     for what in args.what:
         if what == "timing":
             timing()
         elif what == "locking":
             locking_table()
-        else:
+        elif what == "one-turn":
             one_turn(args.scene, args.mesh)
+        else:
+            meshes = [m.strip() for m in args.meshes.split(",") if m.strip()]
+            from .mesh import PRESETS
+            bad = [m for m in meshes if m not in PRESETS]
+            if bad:
+                ap.error(f"--meshes: unknown preset(s) {bad}; use {sorted(PRESETS)}")
+            convergence(args.scene, meshes, args.out)
