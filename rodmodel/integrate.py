@@ -278,11 +278,15 @@ DT_MIN = 1e-9  # smallest step, in units of the scene's reference time
 @functools.lru_cache(maxsize=32)
 def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: float,
                atol: float, n_jumps: int, n_out: int, max_steps: int = 100_000,
-               newton: str = "newton"):
+               newton: str = "newton", land_on_outputs: bool = True):
     """A jitted function integrating from t0 over n_out output intervals of length dt_out
     (all scaled time). Returns (ys (n_out, ...), ok flag, steps, rejected steps).
     Cached on the structure, so runs of scenes with the same structure compile once;
-    the times of stimulus/push discontinuities (n_jumps of them) are an argument."""
+    the times of stimulus/push discontinuities (n_jumps of them) are an argument.
+    ``land_on_outputs``: the steps end on the output times, so that the records are
+    the steps' own states (exact velocities for the power budget) rather than the
+    solver's interpolant; without it the steps are free (light-angle: 1,550 instead of
+    2,076 steps, the same velocity to 6 digits), which batched maps use."""
     solver = make_solver(integrator, n_blocks, width, newton)
     term = diffrax.ODETerm(vector_field)
 
@@ -293,10 +297,16 @@ def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: f
         # dtmin (scaled time, i.e. 1e-9 t_ref; real steps are > 1e-4 t_ref): a vector
         # field that turned non-finite makes every step fail, and the controller would
         # otherwise shrink the step ~100,000 times before giving up
-        controller = diffrax.PIDController(
-            rtol=rtol, atol=atol, pcoeff=0.3, icoeff=0.4, factormax=3.0,
-            dtmin=DT_MIN, force_dtmin=False, jump_ts=jump_ts if n_jumps else None)
+        # steps landing on the output times (step_ts): a record is then a step's own
+        # state, not the solver's interpolant, whose velocities are not consistent
+        # with its positions to the accuracy that the stretch and shear rates need
+        # (beta S dsigma^2 of the interpolation noise inflated the recorded viscous
+        # power by 12% on light-angle: 393 against 350 uW)
         ts = t0 + dt_out * jnp.arange(1, n_out + 1)
+        controller = diffrax.ClipStepSizeController(
+            diffrax.PIDController(rtol=rtol, atol=atol, pcoeff=0.3, icoeff=0.4,
+                                  factormax=3.0, dtmin=DT_MIN, force_dtmin=False),
+            step_ts=ts if land_on_outputs else None, jump_ts=jump_ts if n_jumps else None)
         sol = diffrax.diffeqsolve(
             term, solver, t0, ts[-1], dt0, y0, args=params,
             saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,

@@ -64,7 +64,9 @@ class RodResult:
     def power(self) -> dict:
         """The power budget of every recorded state (rod.power_budget), (n,) arrays, W:
         stimulus (the drive), viscous (>= 0, lost), contact (friction and impacts) and
-        push; their sum (viscous counted negative) is d(energy)/dt."""
+        push; their sum (viscous counted negative) is d(energy)/dt. Exact for a single
+        run (its steps land on the outputs); members of a batch (maps) record the
+        solver's interpolant, on which the viscous power reads high (light-angle: +12%)."""
         import jax
         import jax.numpy as jnp
 
@@ -164,8 +166,11 @@ def simulate_batch(scenes: list[Scene], progress: bool = False) -> list[RodResul
     n_jumps = len(jump_ts[0])
     jumps = jnp.asarray([[t / Tb for t in j] or [0.0] for j, Tb in zip(jump_ts, T)])
     m = s0.rod_model
+    # a single run lands its steps on the outputs (exact records for its power budget);
+    # a batch (maps: no budgets reported) steps freely, ~25% fewer steps
     chunk = _batched_chunk(make_chunk(rod.vector_field, m.integrator, p0.n + 1, p0.width,
-                                      m.rtol, m.atol, n_jumps, n_out, newton=m.newton))
+                                      m.rtol, m.atol, n_jumps, n_out, newton=m.newton,
+                                      land_on_outputs=B == 1))
     scales = np.stack([np.asarray(rod.to_si(jnp.ones((1, p.width)), p))[0] for p in params])
     e_ref = np.array([energy_scale(s) for s in scenes])
 

@@ -34,7 +34,9 @@ def test_rolls_toward_the_light(light60):
     "known discrepancy with DESIGN/paper: in the rod model the symmetric state under light "
     "from straight above is unstable (the lifted ends raise the CM above the mid section's "
     "axis, and the Kelvin-Voigt lag lets it tip); round-off alone starts it rolling after "
-    "~0.65 s (growth ~50/s). See the issue note."))
+    "~0.65 s (growth ~50/s). The 3D reference agrees that the state is unstable "
+    "(test_compare.test_light_from_above_is_unstable_in_both_models, slow): a 0.5 mm/s "
+    "push grows to ~25 mm/s within 0.2 s in both models."))
 def test_light_from_above_does_not_self_start(light60):
     # 2 s: long enough for the instability to show from round-off
     r90 = run("light-angle", **{"run.duration": "2 s", "light.angle": "90 deg"})

@@ -3,6 +3,8 @@
 import json
 import math
 
+import pytest
+
 from rodmodel.cli import main
 
 # a short stiff unlit cylinder rolling down a 0.3 rad incline: both models must give the
@@ -39,3 +41,34 @@ def test_compare_unlit_incline_both_models_agree(tmp_path, capsys):
         assert rows["power_stimulus"][model] == 0.0
         assert rows["power_viscous"][model] >= 0.0
     assert (tmp_path / "c" / "compare.png").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_light_from_above_is_unstable_in_both_models():
+    """Light from straight above (90 deg) on the light-angle rod, a 0.5 mm/s push
+    across it at 0.15 s: in both models the push grows (the symmetric lit state is
+    unstable), so the rod model's self-start at 90 deg (the strict xfail in
+    test_catalogue) is shared by the 3D reference, not an artefact of the rod
+    reduction. Measured: CM speed 0.86 -> 27.2 mm/s from 0.2 to 0.35 s (rod model),
+    0.50 -> 24.5 mm/s (fem3d coarse, ~6 min on the 2-core machine)."""
+    import numpy as np
+
+    from fem3d.simulate import simulate as simulate_fem
+    from rodmodel.measures import mass_centre
+    from rodmodel.scene import load_scene, scene_from_dict, scene_to_dict
+    from rodmodel.simulation import simulate as simulate_rod
+
+    sd = scene_to_dict(load_scene("light-angle"), units=False)
+    sd["stimulus"][0]["elevation"] = math.pi / 2
+    sd["push"] = [{"start": 0.15, "duration": 0.01, "delta_v": [0.0, 5e-4, 0.0]}]
+    sd["run"].update({"duration": 0.35, "stop_when_steady": False, "output_interval": 0.01})
+    scene = scene_from_dict(sd)
+
+    def speed(res, t):
+        cm = mass_centre(res.x)
+        i = int(np.argmin(np.abs(res.t - t)))
+        return abs(cm[i, 1] - cm[i - 5, 1]) / (res.t[i] - res.t[i - 5])
+
+    for res in (simulate_rod(scene), simulate_fem(scene, mesh="coarse")):
+        assert speed(res, 0.35) > 10 * max(speed(res, 0.2), 5e-4 / 10)
+        assert speed(res, 0.35) > 10 * 5e-4  # far beyond the push
