@@ -9,6 +9,10 @@
   from rest until the rod has turned once about its axis (the integrated spin
   reaches 2 pi): wall time, steps, Newton iterations, time per iteration and
   per step, where the time goes, peak memory;
+* ``creep``: a free lit rod (no ground, no gravity, light from above switched
+  on over 5 ms, beta = 10 ms) creeping into its bend in both models, at
+  alpha_t0 = -0.01 and -0.19: curvature of the middle half at 4-30 ms, 3D over
+  rod (the finite-strain Kelvin-Voigt check of the README, ~2 min);
 * ``convergence [--scene NAME] [--meshes coarse,medium,fine] [--out DIR]``:
   the scene to steady on each mesh (one run directory per mesh under DIR,
   checkpointed: run it again to resume an interrupted level), then the table of
@@ -138,6 +142,46 @@ def one_turn(scene_name: str = "light-angle", mesh: str = "medium", max_time: fl
     return out
 
 
+def free_rod_creep(amplitudes=(-0.01, -0.19), times=(0.004, 0.008, 0.012, 0.02, 0.03)):
+    """Curvature (1/m) of the middle half of a free lit rod against time in the
+    rod model and fem3d (MeshResolution(16, 2, 12)); prints and returns rows
+    (amplitude, t, rod, fem3d)."""
+    from rodmodel.scene import Scene, scene_from_dict, scene_to_dict, with_updates
+    from rodmodel.simulation import simulate as simulate_rod
+
+    from .simulate import simulate as simulate_fem
+
+    def curvature(c):
+        m = c.shape[0]
+        mid = c[m // 4: m - m // 4]
+        x, z = mid[:, 0], mid[:, 2]
+        A = np.stack([x, z, np.ones_like(x)], axis=1)
+        sol, *_ = np.linalg.lstsq(A, x**2 + z**2, rcond=None)
+        return 1.0 / math.sqrt(sol[2] + (sol[0] / 2) ** 2 + (sol[1] / 2) ** 2)
+
+    rows = []
+    for amp in amplitudes:
+        scene = with_updates(Scene(), {
+            "rod.length": "6 mm", "rod.diameter": "1 mm", "rod.density": 1000.0,
+            "rod.youngs_modulus": "1 MPa", "rod.poisson_ratio": 0.3, "damping.time": 0.01,
+            "ground.enabled": False, "ground.gravity": 0.0, "run.duration": max(times),
+            "run.output_interval": 0.002, "run.stop_when_steady": False})
+        sd = scene_to_dict(scene, units=False)
+        sd.update({"name": "free-creep", "stimulus": [{
+            "kind": "light", "amplitude": amp, "elevation": math.pi / 2,
+            "schedule": [[0.0, 0.0], [0.005, 1.0]]}]})
+        scene = scene_from_dict(sd)
+        rod = simulate_rod(scene)
+        fem = simulate_fem(scene, mesh=MeshResolution(16, 2, 12))
+        for t in times:
+            i, j = int(np.argmin(np.abs(rod.t - t))), int(np.argmin(np.abs(fem.t - t)))
+            kr, kf = curvature(rod.x[i]), curvature(fem.x[j])
+            rows.append((amp, t, kr, kf))
+            print(f"  amplitude {amp:+.2f}  t = {t * 1e3:4.0f} ms  rod {kr:8.3f}  "
+                  f"fem3d {kf:8.3f}  1/m   fem3d/rod {kf / kr:.4f}", flush=True)
+    return rows
+
+
 def richardson(h, v):
     """Observed order p and extrapolated value of a quantity v (3,) computed at
     mesh sizes h (3,) (any decreasing sizes, not necessarily a constant ratio),
@@ -231,7 +275,7 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(prog="python -m fem3d.benchmarks", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", nargs="*", default=["timing", "locking"],
-                    choices=["timing", "locking", "one-turn", "convergence"])
+                    choices=["timing", "locking", "one-turn", "creep", "convergence"])
     ap.add_argument("--mesh", default="medium", help="mesh preset for one-turn")
     ap.add_argument("--scene", default="light-angle", help="scene for one-turn, convergence")
     ap.add_argument("--meshes", default="coarse,medium,fine",
@@ -246,6 +290,8 @@ if __name__ == "__main__":
             locking_table()
         elif what == "one-turn":
             one_turn(args.scene, args.mesh)
+        elif what == "creep":
+            free_rod_creep()
         else:
             meshes = [m.strip() for m in args.meshes.split(",") if m.strip()]
             from .mesh import PRESETS
