@@ -100,11 +100,22 @@ def rolling_measures(t: np.ndarray, centreline: np.ndarray, scene: Scene,
     return out
 
 
+def loading_events(scene: Scene) -> list[float]:
+    """Times (s) > 0 where the loading changes slope: schedule points of the sources,
+    starts and ends of the pushes."""
+    return sorted({t for src in scene.stimulus for t, _ in src.schedule if t > 0}
+                  | {t for pu in scene.push for t in (pu.start, pu.start + pu.duration)})
+
+
 def steady_change(t: np.ndarray, centreline: np.ndarray, scene: Scene) -> float:
     """Relative change of the ground velocity between the last two windows (inf if the
-    record is shorter than two windows). Used to stop a run once rolling is steady."""
+    record is shorter than two windows, or if a change of the loading falls in them or
+    is still to come: two windows that straddle a push can have equal mean slopes by
+    chance). Used to stop a run once rolling is steady."""
     w = scene.run.steady_window
     if t[-1] - t[0] < 2 * w:
+        return math.inf
+    if any(e > t[-1] - 2 * w for e in loading_events(scene)):
         return math.inf
     g = ground_coordinates(mass_centre(centreline), scene)
     a = (t >= t[-1] - 2 * w) & (t < t[-1] - w)

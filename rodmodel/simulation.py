@@ -256,8 +256,9 @@ def simulate_batch(scenes: list[Scene], progress: bool = False) -> list[RodResul
 
 def _jump_times(scene: Scene) -> list[float]:
     """Times (s) where a schedule or push changes slope: the step control stops there."""
-    return sorted({t for src in scene.stimulus for t, _ in src.schedule if t > 0}
-                  | {t for pu in scene.push for t in (pu.start, pu.start + pu.duration)})
+    from .measures import loading_events
+
+    return loading_events(scene)
 
 
 @functools.lru_cache(maxsize=32)
