@@ -146,18 +146,15 @@ def free_rod_creep(amplitudes=(-0.01, -0.19), times=(0.004, 0.008, 0.012, 0.02, 
     """Curvature (1/m) of the middle half of a free lit rod against time in the
     rod model and fem3d (MeshResolution(16, 2, 12)); prints and returns rows
     (amplitude, t, rod, fem3d)."""
+    from rodmodel.measures import circle_radius
     from rodmodel.scene import Scene, scene_from_dict, scene_to_dict, with_updates
     from rodmodel.simulation import simulate as simulate_rod
 
     from .simulate import simulate as simulate_fem
 
-    def curvature(c):
+    def curvature(c):  # of the middle half, in the x-z plane
         m = c.shape[0]
-        mid = c[m // 4: m - m // 4]
-        x, z = mid[:, 0], mid[:, 2]
-        A = np.stack([x, z, np.ones_like(x)], axis=1)
-        sol, *_ = np.linalg.lstsq(A, x**2 + z**2, rcond=None)
-        return 1.0 / math.sqrt(sol[2] + (sol[0] / 2) ** 2 + (sol[1] / 2) ** 2)
+        return 1.0 / circle_radius(c[m // 4: m - m // 4][:, [0, 2]])
 
     rows = []
     for amp in amplitudes:

@@ -132,6 +132,7 @@ def test_free_rod_creeps_into_its_bend_with_the_kelvin_voigt_time():
     kappa(t) = kappa* c(t) of the closed form, c from _kelvin_voigt_creep,
     kappa* the section-integral curvature (measured 1.6% behind at 8 ms: the
     finite-strain law's rate depends on the elastic stretch)."""
+    from rodmodel.measures import circle_radius
     from rodmodel.scene import Scene, scene_from_dict, scene_to_dict, with_updates
     from rodmodel.stimulus import section_factors
     from fem3d.simulate import simulate
@@ -150,13 +151,8 @@ def test_free_rod_creeps_into_its_bend_with_the_kelvin_voigt_time():
     kappa_star = section_factors(1.0)[1][0] * abs(amp) / 0.5e-3
     for t in (0.008, 0.012, 0.02):
         i = int(np.argmin(np.abs(res.t - t)))
-        c = res.x[i]
-        m = c.shape[0]
-        mid = c[m // 4: m - m // 4]
-        x, z = mid[:, 0], mid[:, 2]
-        A = np.stack([x, z, np.ones_like(x)], axis=1)
-        sol, *_ = np.linalg.lstsq(A, x**2 + z**2, rcond=None)
-        rho = math.sqrt(sol[2] + (sol[0] / 2) ** 2 + (sol[1] / 2) ** 2)
+        m = res.x.shape[1]
+        rho = circle_radius(res.x[i, m // 4: m - m // 4][:, [0, 2]])  # middle half, x-z
         assert 1 / rho == pytest.approx(kappa_star * _kelvin_voigt_creep(res.t[i], beta, 0.005),
                                         rel=0.03)
 
