@@ -179,36 +179,6 @@ def free_rod_creep(amplitudes=(-0.01, -0.19), times=(0.004, 0.008, 0.012, 0.02, 
     return rows
 
 
-def richardson(h, v):
-    """Observed order p and extrapolated value of a quantity v (3,) computed at
-    mesh sizes h (3,) (any decreasing sizes, not necessarily a constant ratio),
-    assuming v(h) = v0 + C h^p: solves (v0 - v1) / (v1 - v2) = (h0^p - h1^p) /
-    (h1^p - h2^p) for p in (0.25, 8) by bisection.  Returns (p, v0), or
-    (nan, nan) when the differences change sign or no p fits (the levels are
-    not in the asymptotic range: the table then says so)."""
-    h, v = np.asarray(h, float), np.asarray(v, float)
-    d1, d2 = v[0] - v[1], v[1] - v[2]
-    if not (np.all(np.isfinite(v)) and d1 * d2 > 0):
-        return math.nan, math.nan
-    target = d1 / d2
-
-    def ratio(p):
-        return (h[0] ** p - h[1] ** p) / (h[1] ** p - h[2] ** p)
-
-    lo, hi = 0.25, 8.0
-    if not (min(ratio(lo), ratio(hi)) <= target <= max(ratio(lo), ratio(hi))):
-        return math.nan, math.nan
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if (ratio(mid) - target) * (ratio(lo) - target) > 0:
-            lo = mid
-        else:
-            hi = mid
-    p = 0.5 * (lo + hi)
-    C = d2 / (h[1] ** p - h[2] ** p)
-    return p, float(v[2] - C * h[2] ** p)
-
-
 def convergence(scene_name: str = "light-angle", meshes=("coarse", "medium", "fine"),
                 out: str = "runs/convergence") -> dict:
     """Steady velocity of ``scene_name`` on each mesh preset (module doc)."""
@@ -217,6 +187,8 @@ def convergence(scene_name: str = "light-angle", meshes=("coarse", "medium", "fi
 
     from rodmodel.output import jsonable
     from rodmodel.scene import load_scene
+
+    from rodmodel.measures import richardson
 
     from .mesh import PRESETS, resolve_mesh
     from .simulate import Fem3dError, simulate

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Union
+from typing import Optional, Union
 
 import numpy as np
 import skfem
@@ -33,6 +33,7 @@ __all__ = [
     "MeshResolution",
     "PRESETS",
     "resolve_mesh",
+    "parse_resolution",
     "cylinder_mesh",
     "polygon_bump",
     "element_quality",
@@ -101,6 +102,17 @@ def section_element_size(radius: float, n_around: int) -> float:
     return 2.0 * math.pi * radius / n_around
 
 
+def parse_resolution(spec) -> Optional[MeshResolution]:
+    """``"16x1x14"`` (segments around x rings across x layers along) as a
+    MeshResolution (not yet validated); None for anything else (a preset name)."""
+    if not isinstance(spec, str) or spec.count("x") != 2:
+        return None
+    parts = spec.split("x")
+    if not all(p.strip().isdigit() for p in parts):
+        return None
+    return MeshResolution(*(int(p) for p in parts))
+
+
 def resolve_mesh(preset_or_resolution: Union[str, MeshResolution], length: float,
                  radius: float) -> MeshResolution:
     """Turn a preset name (``"coarse"``, ``"medium"``, ``"fine"``) or a
@@ -110,6 +122,9 @@ def resolve_mesh(preset_or_resolution: Union[str, MeshResolution], length: float
     circumferential edge 2 pi R / n_around."""
     if isinstance(preset_or_resolution, MeshResolution):
         return preset_or_resolution.validate()
+    explicit = parse_resolution(preset_or_resolution)
+    if explicit is not None:
+        return explicit.validate()
     if not (length > 0 and radius > 0):
         raise ValueError(f"length and radius must be > 0, got {length}, {radius}")
     try:
@@ -117,7 +132,7 @@ def resolve_mesh(preset_or_resolution: Union[str, MeshResolution], length: float
     except (KeyError, TypeError):
         raise ValueError(
             f"unknown mesh preset {preset_or_resolution!r}; use one of {sorted(PRESETS)} "
-            "or a MeshResolution") from None
+            "or AROUNDxRINGSxLAYERS, e.g. '16x1x14'") from None
     h = section_element_size(radius, n_around)
     n_along = max(1, int(math.ceil(length / (aspect * h) - 1e-9)))
     return MeshResolution(n_around, n_radial, n_along).validate()

@@ -193,7 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
                            help="a field to vary, e.g. light.angle=30:90:7 (display units: "
                                 "deg, mm, MPa, s) or rod.diameter=0.58,0.76,1.32")
         if name in ("fem", "compare"):
-            p.add_argument("--mesh", help="mesh preset: coarse, medium, fine")
+            p.add_argument("--mesh", help="mesh preset (coarse, medium, fine) or "
+                           "AROUNDxRINGSxLAYERS, e.g. 16x1x14")
         if name == "fem":
             p.add_argument("--resume", action="store_true", help="continue from checkpoints")
         p.set_defaults(fn=fn)

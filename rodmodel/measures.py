@@ -149,3 +149,47 @@ def window_mean(t: np.ndarray, series: dict, window: float) -> dict:
     if span <= 0:
         return {k: float(v[-1]) for k, v in series.items()}
     return {k: float(np.trapezoid(np.asarray(v)[last], t[last]) / span) for k, v in series.items()}
+
+
+def window_velocity(t: np.ndarray, centreline: np.ndarray, scene: Scene,
+                    window: tuple[float, float]) -> float:
+    """Mean speed (m/s) of the mass centre over window (t0, t1) (s): its distance
+    travelled in the ground plane between the records nearest t0 and t1, over the time
+    between them. t (n,), centreline (n, M, 3)."""
+    i0, i1 = (int(np.argmin(np.abs(t - w))) for w in window)
+    if i1 <= i0:
+        raise ValueError(f"window {window}: needs two different records in "
+                         f"[{t[0]:.3g}, {t[-1]:.3g}] s")
+    xy = ground_coordinates(mass_centre(centreline[[i0, i1]]), scene)
+    return float(np.linalg.norm(xy[1] - xy[0]) / (t[i1] - t[i0]))
+
+
+def richardson(h, v):
+    """Observed order p and extrapolated value of a quantity v (3,) computed at
+    resolution sizes h (3,) (mesh size, 1 / elements; any decreasing sizes, not
+    necessarily a constant ratio),
+    assuming v(h) = v0 + C h^p: solves (v0 - v1) / (v1 - v2) = (h0^p - h1^p) /
+    (h1^p - h2^p) for p in (0.25, 8) by bisection.  Returns (p, v0), or
+    (nan, nan) when the differences change sign or no p fits (the levels are
+    not in the asymptotic range: the table then says so)."""
+    h, v = np.asarray(h, float), np.asarray(v, float)
+    d1, d2 = v[0] - v[1], v[1] - v[2]
+    if not (np.all(np.isfinite(v)) and d1 * d2 > 0):
+        return math.nan, math.nan
+    target = d1 / d2
+
+    def ratio(p):
+        return (h[0] ** p - h[1] ** p) / (h[1] ** p - h[2] ** p)
+
+    lo, hi = 0.25, 8.0
+    if not (min(ratio(lo), ratio(hi)) <= target <= max(ratio(lo), ratio(hi))):
+        return math.nan, math.nan
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if (ratio(mid) - target) * (ratio(lo) - target) > 0:
+            lo = mid
+        else:
+            hi = mid
+    p = 0.5 * (lo + hi)
+    C = d2 / (h[1] ** p - h[2] ** p)
+    return p, float(v[2] - C * h[2] ** p)

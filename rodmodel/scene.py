@@ -195,7 +195,8 @@ class RodModelSettings:
 class Fem3dSettings:
     """Numerical settings of the 3D finite-element reference (not physics)."""
 
-    mesh: str = field(default="medium", metadata=dict(doc="mesh preset: coarse/medium/fine"))
+    mesh: str = field(default="medium", metadata=dict(
+        doc="mesh preset (coarse/medium/fine) or AROUNDxRINGSxLAYERS, e.g. '16x1x14'"))
     time_step: float = _q(0.0, "s", ge=0.0, doc="initial time step; 0 = automatic")
     max_time_step: float = _q(0.0, "s", ge=0.0, doc="largest time step; 0 = output interval")
     rho_inf: float = _q(0.8, "", ge=0.0, le=1.0, doc="generalized-alpha spectral radius at "

@@ -72,3 +72,75 @@ def test_light_from_above_is_unstable_in_both_models():
     for res in (simulate_rod(scene), simulate_fem(scene, mesh="coarse")):
         assert speed(res, 0.35) > 10 * max(speed(res, 0.2), 5e-4 / 10)
         assert speed(res, 0.35) > 10 * 5e-4  # far beyond the push
+
+
+# ---------------------------------------------------------------------- light and heat
+# Both models on the catalogue scenes as shipped, cut short; the 3D model on a reduced
+# mesh (16 around, 1 ring: ~1/3 of the coarse preset's hexes). What each tolerance holds
+# (rod model at its default 30 elements; 3D reduced mesh / coarse preset; 2-core machine):
+#   mesh error of the reduced mesh against coarse: phototropic-flat travel over
+#   0.1-0.2 s 1.3%, v/omega at 0.2 s 0.5%; heat-push arch lift at 0.4 s 3.6%, travel over 0.6-0.7 s
+#   0.4%, spin 1.9%, radius of curvature 3.6%. Coarse against medium on the light-driven
+#   start: < 1% (fem3d.benchmarks convergence, light-angle). Rod model 30 -> 60
+#   elements: < 0.5% on every quantity here.
+#   measured model differences (rod against 3D coarse): the columns below.
+# A tolerance = the model difference + the reduced mesh's error, rounded up.
+
+
+def _both(name: str, duration: float, mesh: str):
+    import numpy as np
+
+    from fem3d.simulate import simulate as simulate_fem
+    from rodmodel.measures import mass_centre
+    from rodmodel.scene import load_scene, with_updates
+    from rodmodel.simulation import simulate as simulate_rod
+
+    scene = with_updates(load_scene(name), {"run.duration": duration,
+                                            "run.stop_when_steady": False})
+    out = []
+    for res in (simulate_rod(scene), simulate_fem(scene, mesh=mesh)):
+        cm = mass_centre(res.x)
+        at = lambda t: cm[int(np.argmin(np.abs(res.t - t)))]  # noqa: E731
+        out.append((res.measures, at))
+    return out
+
+
+def test_phototropic_start_agrees_with_the_3d_model():
+    """phototropic-flat (Fig. 4), 0.2 s from rest. Rod / 3D coarse: travel over
+    0.1-0.2 s, past the light's 0.05 s ramp and the first creep into the bend, 1.553 /
+    1.407 mm (+10%; tolerance 15%; the 3D law of before 2026-12-12 rolled this window
+    37% faster than the rod model on light-angle, the same rod 10% heavier, and fails
+    it). The travel from rest differs more,
+    2.77 / 2.33 mm at 0.2 s (+19%, not asserted): the rod model creeps into its bend
+    faster while the light comes on (finite-strain Kelvin-Voigt of the strongly lit 3D
+    material, README "Known discrepancies"). Distance rolled per radian v / omega
+    0.356 / 0.354 mm (0.7%, tolerance 2%: the kinematics of rolling on the ground,
+    which the two models must share)."""
+    (rod, rod_at), (fem, fem_at) = _both("phototropic-flat", 0.2, "16x1x14")
+    for m, at in ((rod, rod_at), (fem, fem_at)):
+        assert at(0.2)[1] > 1e-3  # toward the light (+y: the light's azimuth 0 side)
+        assert abs(at(0.2)[0]) < 1e-6 and abs(m["heading_change"]) < 1e-6
+        assert m["spin_rate"] < 0  # rolling, not sliding: the section turns about -x
+    travel = [at(0.2)[1] - at(0.1)[1] for at in (rod_at, fem_at)]
+    assert abs(travel[0] / travel[1] - 1) < 0.15
+    per_radian = [m["steady_velocity"] / -m["spin_rate"] for m in (rod, fem)]
+    assert abs(per_radian[0] / per_radian[1] - 1) < 0.02
+
+
+def test_heat_push_arches_tips_over_and_rolls_as_in_3d():
+    """heat-push (Fig. 7), 0.7 s: the hot plate arches the rod (0-0.4 s), the push at
+    0.4 s tips it over, and it rolls toward +y (its convex side). Rod / 3D coarse: rise
+    of the mass centre at 0.4 s 1.228 / 1.239 mm (-0.9%, tolerance 6%); travel over
+    0.6-0.7 s 0.432 / 0.422 mm (+2.3%, tolerance 5%); spin rate -4.01 / -4.16 rad/s
+    (3.6%, tolerance 6%); radius of curvature 145.7 / 143.7 mm (+1.4%, tolerance 6%).
+    Not compared: the fall itself (0.45-0.55 s), where the rod model's rod bounces back
+    0.3 mm that the 3D one does not (its mean velocity is 18% lower over 0.7 s)."""
+    (rod, rod_at), (fem, fem_at) = _both("heat-push", 0.7, "16x1x18")
+    rise = [at(0.4)[2] - at(0.0)[2] for at in (rod_at, fem_at)]
+    assert min(rise) > 0.5e-3  # arched: standing on its ends
+    assert abs(rise[0] / rise[1] - 1) < 0.06
+    travel = [at(0.7)[1] - at(0.6)[1] for at in (rod_at, fem_at)]
+    assert min(travel) > 0.2e-3  # rolling on toward +y after the push
+    assert abs(travel[0] / travel[1] - 1) < 0.05
+    assert abs(rod["spin_rate"] / fem["spin_rate"] - 1) < 0.06
+    assert abs(rod["radius_of_curvature"] / fem["radius_of_curvature"] - 1) < 0.06

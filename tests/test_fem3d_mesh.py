@@ -74,6 +74,17 @@ def test_resolution_errors_name_the_field():
         resolve_mesh("huge", L, R)
 
 
+def test_explicit_resolution_string():
+    """`--mesh 16x1x14` / fem3d.mesh = "16x1x14": around x rings x layers, checked the
+    same way as a MeshResolution."""
+    assert resolve_mesh("16x1x14", L, R) == MeshResolution(16, 1, 14)
+    assert cylinder_mesh(L, R, "8x1x3").nelements == MeshResolution(8, 1, 3).n_elements
+    with pytest.raises(ValueError, match="n_around"):
+        resolve_mesh("12x1x14", L, R)
+    with pytest.raises(ValueError, match="AROUNDxRINGSxLAYERS"):
+        resolve_mesh("16x1", L, R)
+
+
 def test_polygon_bump():
     assert polygon_bump(R, 24) == pytest.approx(2.47e-6, rel=1e-2)  # FINDINGS: 2.5 um
     assert polygon_bump(R, 48) == pytest.approx(0.62e-6, rel=1e-2)
@@ -92,18 +103,3 @@ def test_reference_normals_are_radial_and_outward():
     fn = np.cross((p[:, 1] - p[:, 0]).T, (p[:, 2] - p[:, 0]).T).T
     fn /= np.linalg.norm(fn, axis=0)
     assert np.allclose(np.abs(np.sum(fn * n, axis=0)), 1.0, atol=1e-12)
-
-
-def test_richardson_recovers_order_and_limit():
-    """The mesh-convergence table's extrapolation: v(h) = v0 + C h^p sampled at
-    the presets' uneven sizes gives back p and v0; levels whose differences
-    change sign are reported as not in the asymptotic range (nan)."""
-    import math
-
-    from fem3d.benchmarks import richardson
-
-    h = [2 * math.pi / n for n in (16, 24, 32)]
-    for p0 in (1.0, 2.0, 3.5):
-        p, v0 = richardson(h, [1.3 + 0.4 * x**p0 for x in h])
-        assert p == pytest.approx(p0, rel=1e-6) and v0 == pytest.approx(1.3, rel=1e-9)
-    assert all(math.isnan(x) for x in richardson(h, [1.0, 1.2, 1.1]))
