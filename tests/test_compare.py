@@ -74,16 +74,15 @@ def test_light_from_above_is_unstable_in_both_models():
         assert speed(res, 0.35) > 10 * 5e-4  # far beyond the push
 
 
-# ---------------------------------------------------------------------- light and heat
-# Both models on the catalogue scenes as shipped, cut short; the 3D model on a reduced
+# ------------------------------------------------- light (heat below: test_compare_heat.py)
+# Both models on the catalogue scene as shipped, cut short; the 3D model on a reduced
 # mesh (16 around, 1 ring: ~1/3 of the coarse preset's hexes). What each tolerance holds
 # (rod model at its default 30 elements; 3D reduced mesh / coarse preset; 2-core machine):
 #   mesh error of the reduced mesh against coarse: phototropic-flat travel over
-#   0.1-0.2 s 1.3%, v/omega at 0.2 s 0.5%; heat-push arch lift at 0.4 s 3.6%, travel over 0.6-0.7 s
-#   0.4%, spin 1.9%, radius of curvature 3.6%. Coarse against medium on the light-driven
-#   start: < 1% (fem3d.benchmarks convergence, light-angle). Rod model 30 -> 60
-#   elements: < 0.5% on every quantity here.
-#   measured model differences (rod against 3D coarse): the columns below.
+#   0.1-0.2 s 1.3%, v/omega at 0.2 s 0.5%. Coarse against medium on the light-driven
+#   start: 1.0% (validation.pareto --model fem3d, light-angle, 0.1-0.2 s). Rod model
+#   30 -> 60 elements: < 0.5% on every quantity here.
+#   measured model differences (rod against 3D coarse): in the docstrings.
 # A tolerance = the model difference + the reduced mesh's error, rounded up.
 
 
@@ -125,22 +124,3 @@ def test_phototropic_start_agrees_with_the_3d_model():
     assert abs(travel[0] / travel[1] - 1) < 0.15
     per_radian = [m["steady_velocity"] / -m["spin_rate"] for m in (rod, fem)]
     assert abs(per_radian[0] / per_radian[1] - 1) < 0.02
-
-
-def test_heat_push_arches_tips_over_and_rolls_as_in_3d():
-    """heat-push (Fig. 7), 0.7 s: the hot plate arches the rod (0-0.4 s), the push at
-    0.4 s tips it over, and it rolls toward +y (its convex side). Rod / 3D coarse: rise
-    of the mass centre at 0.4 s 1.228 / 1.239 mm (-0.9%, tolerance 6%); travel over
-    0.6-0.7 s 0.432 / 0.422 mm (+2.3%, tolerance 5%); spin rate -4.01 / -4.16 rad/s
-    (3.6%, tolerance 6%); radius of curvature 145.7 / 143.7 mm (+1.4%, tolerance 6%).
-    Not compared: the fall itself (0.45-0.55 s), where the rod model's rod bounces back
-    0.3 mm that the 3D one does not (its mean velocity is 18% lower over 0.7 s)."""
-    (rod, rod_at), (fem, fem_at) = _both("heat-push", 0.7, "16x1x18")
-    rise = [at(0.4)[2] - at(0.0)[2] for at in (rod_at, fem_at)]
-    assert min(rise) > 0.5e-3  # arched: standing on its ends
-    assert abs(rise[0] / rise[1] - 1) < 0.06
-    travel = [at(0.7)[1] - at(0.6)[1] for at in (rod_at, fem_at)]
-    assert min(travel) > 0.2e-3  # rolling on toward +y after the push
-    assert abs(travel[0] / travel[1] - 1) < 0.05
-    assert abs(rod["spin_rate"] / fem["spin_rate"] - 1) < 0.06
-    assert abs(rod["radius_of_curvature"] / fem["radius_of_curvature"] - 1) < 0.06

@@ -63,7 +63,7 @@ def test_bad_arguments_are_refused_before_compute(capsys):
 
 
 def test_tiny_fem3d_study_extrapolates_and_resumes(tmp_path, monkeypatch):
-    """--model fem3d on meshes of 24-72 hexes, 0.02 s: the reference is the Richardson
+    """--model fem3d on meshes of 24-72 hexes, 0.01 s: the reference is the Richardson
     value of its three levels (the order and limit of `richardson`, recomputed here from
     the stored runs), each row's error is measured against it, and a second call reads
     the stored runs instead of running again."""
@@ -73,8 +73,8 @@ def test_tiny_fem3d_study_extrapolates_and_resumes(tmp_path, monkeypatch):
     from rodmodel.measures import richardson
 
     args = ["--model", "fem3d", "--meshes", "8x1x2", "--step-tolerances", "3e-3", "1e-3",
-            "--reference-meshes", "8x1x2", "16x1x2", "24x1x2", "--window", "0.01", "0.02",
-            "--set", "run.output_interval=0.01 s", "--out", str(tmp_path)]
+            "--reference-meshes", "8x1x2", "16x1x2", "24x1x2", "--window", "0.005", "0.01",
+            "--set", "run.output_interval=0.005 s", "--out", str(tmp_path)]
     main(args)
     ref = json.loads((tmp_path / "reference.json").read_text())
     runs = {p.stem: json.loads(p.read_text()) for p in (tmp_path / "runs").glob("*.json")}

@@ -15,15 +15,16 @@ front when no other setting is both faster and more accurate. Writes ``pareto.cs
 ``pareto.md`` and ``pareto.png`` to ``--out``.
 
     python -m validation.pareto --model fem3d [--meshes 16x1x14 coarse]
-        [--step-tolerances 3e-3 1e-3 3e-4] [--reference-meshes coarse medium fine]
+        [--step-tolerances 3e-3 1e-3 3e-4] [--reference-meshes coarse medium [fine]]
         [--window 0.1 0.2] [--out DIR]
 
 The 3D model cannot run to steady on every setting here (coarse: ~30 min, medium:
 hours), so its measure is the mean speed over a window of the start (default 0.1-0.2 s,
 past the light's ramp, where the rod model and the 3D one are compared in the tests).
 Settings: every mesh x step tolerance (``fem3d.step_tolerance``, which sets the step
-size). Reference: the Richardson extrapolation over the reference meshes (a refinement
-family, h = 2 pi R / n_around) at the scene's step tolerance, plus the time-step
+size). Reference: the Richardson extrapolation over three reference meshes (a
+refinement family, h = 2 pi R / n_around; with two, or three not in the asymptotic
+range, the finest of them) at the scene's step tolerance, plus the time-step
 correction measured on the coarsest reference mesh (its value at the tightest
 tolerance minus the one at the scene's); the two errors are taken as separable. Each
 run is stored in ``DIR/runs/`` as it finishes: run the command again to resume.
@@ -235,11 +236,16 @@ def write_fem3d(ref: dict, rows: list[dict], out: Path) -> list[Path]:
         w.writerows(rows)
     (out / "reference.json").write_text(json.dumps(ref, indent=2))
     w0, w1 = ref["window"]
+    how = (f"Richardson over {', '.join(ref['meshes'])}: "
+           + ", ".join(f"{x:.5f}" for x in ref["levels"])
+           + f" mm/s, observed order {ref['order']:.2f}") if math.isfinite(ref["order"]) else (
+        f"the finest of {', '.join(ref['meshes'])}: "
+        + ", ".join(f"{x:.5f}" for x in ref["levels"])
+        + " mm/s, not extrapolated (needs three levels in the asymptotic range), so its own "
+        "mesh error is not in the errors below")
     lines = [f"Reference: {ref['velocity_mm_s']:.5f} mm/s, the mean speed over {w0}-{w1} s "
-             f"(Richardson over {', '.join(ref['meshes'])}: "
-             + ", ".join(f"{x:.5f}" for x in ref["levels"])
-             + f" mm/s, observed order {ref['order']:.2f}; plus the time-step correction "
-             f"{ref['time_correction']:+.5f} mm/s).", "",
+             f"({how}; plus the time-step correction {ref['time_correction']:+.5f} mm/s).",
+             "",
              "| mesh | hex | step tolerance | velocity mm/s | error % | wall s | steps | "
              "Newton | Pareto |", "|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(rows, key=lambda r: r["wall_s"]):
@@ -274,8 +280,9 @@ def main(argv=None) -> None:
                     help="fem3d: mesh presets or AROUNDxRINGSxLAYERS")
     ap.add_argument("--step-tolerances", type=float, nargs="+", default=[3e-3, 1e-3, 3e-4],
                     help="fem3d: values of fem3d.step_tolerance")
-    ap.add_argument("--reference-meshes", nargs="+", default=["coarse", "medium", "fine"],
-                    help="fem3d: a refinement family for the extrapolated reference")
+    ap.add_argument("--reference-meshes", nargs="+", default=["coarse", "medium"],
+                    help="fem3d: a refinement family for the reference (three for an "
+                         "extrapolated one: add fine, ~4 h for 0.2 s on 2 cores)")
     ap.add_argument("--window", type=float, nargs=2, default=[0.1, 0.2], metavar=("T0", "T1"),
                     help="fem3d: the mean speed over this time window (s) is the measure")
     ap.add_argument("--out", type=Path, default=None,

@@ -1,0 +1,46 @@
+"""Cross-model consistency on heat from below with a push (Fig. 7): both models on the
+catalogue scene as shipped, cut short, the 3D model on a reduced mesh (16 around, 1 ring,
+18 layers: 576 hex, ~1/3 of the coarse preset's). Mesh error of the reduced mesh against
+coarse: arch rise at 0.4 s 3.6%, push response at 0.45 s 0.5%, travel over 0.6-0.7 s
+0.4%, spin 1.9%, radius of curvature 3.6%; rod model 30 -> 60 elements < 0.5%. A
+tolerance = the measured rod/3D-coarse difference + the reduced mesh's error, rounded up.
+"""
+
+import pytest
+
+from test_compare import _both
+
+
+def test_heat_push_arches_and_takes_the_push_as_in_3d():
+    """0.45 s: the hot plate arches the rod (0-0.4 s: it stands on its ends) and the push
+    at 0.4 s starts tipping it toward +y. Rod / 3D coarse: rise of the mass centre at
+    0.4 s 1.228 / 1.239 mm (-0.9%, tolerance 6%); its sideways travel at 0.45 s 0.596 /
+    0.603 mm (-1.2%, tolerance 3%). What follows (the fall and the rolling toward the
+    convex side) is the slow test below: the fall is where the 3D model's steps are
+    smallest (~4 of its 7 minutes on the 2-core machine)."""
+    (rod, rod_at), (fem, fem_at) = _both("heat-push", 0.45, "16x1x18")
+    rise = [at(0.4)[2] - at(0.0)[2] for at in (rod_at, fem_at)]
+    assert min(rise) > 0.5e-3  # arched: standing on its ends
+    assert abs(rise[0] / rise[1] - 1) < 0.06
+    side = [at(0.45)[1] for at in (rod_at, fem_at)]
+    assert min(side) > 0.2e-3 and abs(side[0] / side[1] - 1) < 0.03
+
+
+@pytest.mark.slow
+def test_heat_push_arches_tips_over_and_rolls_as_in_3d():
+    """heat-push (Fig. 7), 0.7 s: the hot plate arches the rod (0-0.4 s), the push at
+    0.4 s tips it over, and it rolls toward +y (its convex side). Rod / 3D coarse: rise
+    of the mass centre at 0.4 s 1.228 / 1.239 mm (-0.9%, tolerance 6%); travel over
+    0.6-0.7 s 0.432 / 0.422 mm (+2.3%, tolerance 5%); spin rate -4.01 / -4.16 rad/s
+    (3.6%, tolerance 6%); radius of curvature 145.7 / 143.7 mm (+1.4%, tolerance 6%).
+    Not compared: the fall itself (0.45-0.55 s), where the rod model's rod bounces back
+    0.3 mm that the 3D one does not (its mean velocity is 18% lower over 0.7 s)."""
+    (rod, rod_at), (fem, fem_at) = _both("heat-push", 0.7, "16x1x18")
+    rise = [at(0.4)[2] - at(0.0)[2] for at in (rod_at, fem_at)]
+    assert min(rise) > 0.5e-3  # arched: standing on its ends
+    assert abs(rise[0] / rise[1] - 1) < 0.06
+    travel = [at(0.7)[1] - at(0.6)[1] for at in (rod_at, fem_at)]
+    assert min(travel) > 0.2e-3  # rolling on toward +y after the push
+    assert abs(travel[0] / travel[1] - 1) < 0.05
+    assert abs(rod["spin_rate"] / fem["spin_rate"] - 1) < 0.06
+    assert abs(rod["radius_of_curvature"] / fem["radius_of_curvature"] - 1) < 0.06
