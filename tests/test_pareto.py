@@ -97,6 +97,10 @@ def test_tiny_fem3d_study_extrapolates_and_resumes(tmp_path, monkeypatch):
     monkeypatch.setattr(fem3d.simulate, "simulate", no_run)
     main(args)  # resumes: everything is stored
     assert json.loads((tmp_path / "reference.json").read_text()) == ref
+    # a stored run of another window (or scene) is refused, not reused
+    other = args[:args.index("--window") + 1] + ["0.0", "0.01"] + args[args.index("--window") + 3:]
+    with pytest.raises(SystemExit, match="another scene, setting or window"):
+        main(other)
 
 
 def test_fem3d_study_refuses_bad_settings_before_compute(capsys):

@@ -27,7 +27,8 @@ refinement family, h = 2 pi R / n_around; with two, or three not in the asymptot
 range, the finest of them) at the scene's step tolerance, plus the time-step
 correction measured on the coarsest reference mesh (its value at the tightest
 tolerance minus the one at the scene's); the two errors are taken as separable. Each
-run is stored in ``DIR/runs/`` as it finishes: run the command again to resume.
+run is stored in ``DIR/runs/`` as it finishes: run the command again to resume (a
+folder holds one study: a stored run of another scene, setting or window is refused).
 Wall times are the runs' own (compilation, ~5 s, excluded).
 """
 
@@ -176,10 +177,19 @@ def _fem3d_run(scene, mesh: str, tol: float, window, store: Path) -> dict:
     from fem3d.simulate import simulate
     from rodmodel.measures import window_velocity
 
+    from rodmodel.scene import scene_to_dict
+
     path = store / f"{mesh}_{tol:.0e}.json"
-    if path.exists():
-        return json.loads(path.read_text())
     s = with_updates(scene, {"fem3d.step_tolerance": tol, "fem3d.mesh": mesh})
+    # what the stored run was run with, so another study in the same folder is refused
+    key = json.loads(json.dumps(dict(scene=scene_to_dict(s, units=False),
+                                     window=list(window))))
+    if path.exists():
+        row = json.loads(path.read_text())
+        if row.get("key") != key:
+            raise SystemExit(f"error: {path} holds a run of another scene, setting or "
+                             "window; use another --out (or delete it to rerun)")
+        return row
     res = simulate(s, mesh=mesh, progress=True)
     summ = res.summary()
     row = dict(mesh=mesh, n_around=resolve_mesh(mesh, scene.rod.length,
@@ -188,7 +198,7 @@ def _fem3d_run(scene, mesh: str, tol: float, window, store: Path) -> dict:
                velocity_mm_s=1e3 * window_velocity(res.t, res.x, scene, window),
                wall_s=summ["run_time_s"], steps=summ["steps"],
                newton_iterations=summ["solver"]["newton_iterations"],
-               status=summ["status"])
+               status=summ["status"], key=key)
     store.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(row))
     return row
