@@ -185,10 +185,9 @@ def convergence(scene_name: str = "light-angle", meshes=("coarse", "medium", "fi
     import json
     from pathlib import Path
 
+    from rodmodel.measures import richardson
     from rodmodel.output import jsonable
     from rodmodel.scene import load_scene
-
-    from rodmodel.measures import richardson
 
     from .mesh import PRESETS, resolve_mesh
     from .simulate import Fem3dError, simulate

@@ -442,9 +442,6 @@ class DynamicModel:
     def external(self, t) -> np.ndarray:
         return self.M @ np.tile(self.acceleration_field(t), self.ndof // 3)
 
-    def breakpoints(self):
-        return sorted({float(x) for s, d, _ in self.pushes for x in (s, s + d)})
-
     # ----------------------------------------------------------- energies
     def kinetic_energy(self, v) -> float:
         return 0.5 * float(v @ (self.M @ v))

@@ -209,7 +209,7 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
     """Run ``scene`` with the 3D model (see the module doc).  ``out``: run
     directory for fields and checkpoints (and, at the end, summary and plots);
     ``resume``: continue from ``out/checkpoint.npz`` when it exists."""
-    from rodmodel.measures import rolling_measures, steady_change
+    from rodmodel.measures import loading_events, rolling_measures, steady_change
 
     from .dynamics import ConvergenceError, DynState, GeneralizedAlpha, Integrator
 
@@ -220,10 +220,7 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
     run = scene.run
     dt_out = run.output_interval
     n_out = int(math.ceil(run.duration / dt_out - 1e-9))
-    stops = set(model.breakpoints())
-    for s in scene.stimulus:
-        stops |= {float(t) for t, _ in s.schedule}
-    stops = sorted(stops)
+    stops = loading_events(scene)  # the steps land on schedule points and pushes
     out = Path(out) if out is not None else None
     writer = _FieldWriter(model, out / "fields", out / "fields.pvd") if (
         out is not None and st["write_fields"]) else None

@@ -148,7 +148,7 @@ def simulate_batch(scenes: list[Scene], progress: bool = False) -> list[RodResul
 
     from . import rod
     from .integrate import describe_failure, make_chunk
-    from .measures import energy_scale, rolling_measures, steady_change
+    from .measures import energy_scale, loading_events, rolling_measures, steady_change
 
     params = [rod.make_params(s) for s in scenes]
     _check_same_structure(scenes, params)
@@ -162,7 +162,8 @@ def simulate_batch(scenes: list[Scene], progress: bool = False) -> list[RodResul
     chunk_time = max(dt_out, min(run.duration / 20, run.steady_window / 2))
     n_out = max(1, int(round(chunk_time / dt_out)))
     n_chunks = int(math.ceil(run.duration / (n_out * dt_out) - 1e-9))
-    jump_ts = [_jump_times(s) for s in scenes]
+    # the step control stops where a schedule or push changes slope
+    jump_ts = [loading_events(s) for s in scenes]
     n_jumps = len(jump_ts[0])
     jumps = jnp.asarray([[t / Tb for t in j] or [0.0] for j, Tb in zip(jump_ts, T)])
     m = s0.rod_model
@@ -254,13 +255,6 @@ def simulate_batch(scenes: list[Scene], progress: bool = False) -> list[RodResul
     return results
 
 
-def _jump_times(scene: Scene) -> list[float]:
-    """Times (s) where a schedule or push changes slope: the step control stops there."""
-    from .measures import loading_events
-
-    return loading_events(scene)
-
-
 @functools.lru_cache(maxsize=32)
 def _batched_chunk(chunk):
     import jax
@@ -269,6 +263,8 @@ def _batched_chunk(chunk):
 
 
 def _check_same_structure(scenes, params) -> None:
+    from .measures import loading_events
+
     ref_scene, ref = scenes[0], params[0]
     static = [f.name for f in fields(ref) if f.metadata.get("static")]
     for s, p in zip(scenes[1:], params[1:]):
@@ -282,7 +278,7 @@ def _check_same_structure(scenes, params) -> None:
                                                             ref_scene.rod_model.atol):
             raise SceneError(f"scenes {ref_scene.name!r} and {s.name!r} differ in run or "
                              "integrator settings; a batch needs the same")
-        if len(_jump_times(s)) != len(_jump_times(ref_scene)):
+        if len(loading_events(s)) != len(loading_events(ref_scene)):
             raise SceneError(f"scenes {ref_scene.name!r} and {s.name!r} have different "
                              "numbers of schedule points; a batch needs the same")
 

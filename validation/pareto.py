@@ -190,7 +190,7 @@ def _fem3d_run(scene, mesh: str, tol: float, window, store: Path) -> dict:
             raise SystemExit(f"error: {path} holds a run of another scene, setting or "
                              "window; use another --out (or delete it to rerun)")
         return row
-    res = simulate(s, mesh=mesh, progress=True)
+    res = simulate(s, progress=True)  # s carries the mesh
     summ = res.summary()
     row = dict(mesh=mesh, n_around=resolve_mesh(mesh, scene.rod.length,
                                                 scene.rod.radius).n_around,
