@@ -169,7 +169,7 @@ class Run:
 class RodModelSettings:
     """Numerical settings of the reduced-order rod model (not physics)."""
 
-    n_elements: int = field(default=30, metadata=dict(doc="rod elements along the length"))
+    n_elements: int = field(default=20, metadata=dict(doc="rod elements along the length"))
     integrator: str = field(default="ros34pw2", metadata=dict(
         doc="'ros34pw2' (default: Rosenbrock-W, one Jacobian per step; ~4.5x faster on "
             "the paper's mass-scaled rods), 'kvaerno3' (ESDIRK with Newton: faster at "

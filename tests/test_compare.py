@@ -77,11 +77,11 @@ def test_light_from_above_is_unstable_in_both_models():
 # ------------------------------------------------- light (heat below: test_compare_heat.py)
 # Both models on the catalogue scene as shipped, cut short; the 3D model on a reduced
 # mesh (16 around, 1 ring: ~1/3 of the coarse preset's hexes). What each tolerance holds
-# (rod model at its default 30 elements; 3D reduced mesh / coarse preset; 2-core machine):
+# (rod model at its default 20 elements; 3D reduced mesh / coarse preset; 2-core machine):
 #   mesh error of the reduced mesh against coarse: phototropic-flat travel over
 #   0.1-0.2 s 1.3%, v/omega at 0.2 s 0.5%. Coarse against medium on the light-driven
 #   start: 1.0% (validation.pareto --model fem3d, light-angle, 0.1-0.2 s). Rod model
-#   30 -> 60 elements: < 0.5% on every quantity here.
+#   20 -> 40 elements: < 0.3% on every quantity here.
 #   measured model differences (rod against 3D coarse): in the docstrings.
 # A tolerance = the model difference + the reduced mesh's error, rounded up.
 
@@ -106,14 +106,15 @@ def _both(name: str, duration: float, mesh: str):
 
 def test_phototropic_start_agrees_with_the_3d_model():
     """phototropic-flat (Fig. 4), 0.2 s from rest. Rod / 3D coarse: travel over
-    0.1-0.2 s, past the light's 0.05 s ramp and the first creep into the bend, 1.553 /
-    1.407 mm (+10%; tolerance 15%; the 3D law of before 2026-12-12 rolled this window
+    0.1-0.2 s, past the light's 0.05 s ramp and the first creep into the bend, 1.580 /
+    1.407 mm (+12%; 1.553 with the point contact of before 2026-12-13; tolerance 15%;
+    the 3D law of before 2026-12-12 rolled this window
     37% faster than the rod model on light-angle, the same rod 10% heavier, and fails
     it). The travel from rest differs more,
-    2.77 / 2.33 mm at 0.2 s (+19%, not asserted): the rod model creeps into its bend
+    2.82 / 2.33 mm at 0.2 s (+21%, not asserted): the rod model creeps into its bend
     faster while the light comes on (finite-strain Kelvin-Voigt of the strongly lit 3D
     material, README "Known discrepancies"). Distance rolled per radian v / omega
-    0.356 / 0.354 mm (0.7%, tolerance 2%: the kinematics of rolling on the ground,
+    0.3556 / 0.354 mm (0.5%, tolerance 2%: the kinematics of rolling on the ground,
     which the two models must share)."""
     (rod, rod_at), (fem, fem_at) = _both("phototropic-flat", 0.2, "16x1x14")
     for m, at in ((rod, rod_at), (fem, fem_at)):

@@ -2,7 +2,8 @@
 catalogue scene as shipped, cut short, the 3D model on a reduced mesh (16 around, 1 ring,
 18 layers: 576 hex, ~1/3 of the coarse preset's). Mesh error of the reduced mesh against
 coarse: arch rise at 0.4 s 3.6%, push response at 0.45 s 0.5%, travel over 0.6-0.7 s
-0.4%, spin 1.9%, radius of curvature 3.6%; rod model 30 -> 60 elements < 0.5%. A
+0.4%, spin 1.9%, radius of curvature 3.6%; rod model 20 -> 40 elements < 0.3% (its
+default, 20 since 2026-12-13: the patch contact). A
 tolerance = the measured rod/3D-coarse difference + the reduced mesh's error, rounded up.
 """
 
@@ -14,8 +15,11 @@ from test_compare import _both
 def test_heat_push_arches_and_takes_the_push_as_in_3d():
     """0.45 s: the hot plate arches the rod (0-0.4 s: it stands on its ends) and the push
     at 0.4 s starts tipping it toward +y. Rod / 3D coarse: rise of the mass centre at
-    0.4 s 1.228 / 1.239 mm (-0.9%, tolerance 6%); its sideways travel at 0.45 s 0.596 /
-    0.603 mm (-1.2%, tolerance 3%). What follows (the fall and the rolling toward the
+    0.4 s 1.184 / 1.239 mm (-4.5%, tolerance 6%: the rod model's tips sink 0.15 mm into
+    its line penalty, README "Known discrepancies"; with the point contact of before
+    2026-12-13, 1.228 at 30 elements, but falling with the element count as its tips
+    sank deeper: 1.247 / 1.208 at 20 / 40); its sideways travel at 0.45 s 0.592 /
+    0.603 mm (-1.8%, tolerance 3%). What follows (the fall and the rolling toward the
     convex side) is the slow test below: the fall is where the 3D model's steps are
     smallest (~4 of its 7 minutes on the 2-core machine)."""
     (rod, rod_at), (fem, fem_at) = _both("heat-push", 0.45, "16x1x18")
@@ -30,9 +34,11 @@ def test_heat_push_arches_and_takes_the_push_as_in_3d():
 def test_heat_push_arches_tips_over_and_rolls_as_in_3d():
     """heat-push (Fig. 7), 0.7 s: the hot plate arches the rod (0-0.4 s), the push at
     0.4 s tips it over, and it rolls toward +y (its convex side). Rod / 3D coarse: rise
-    of the mass centre at 0.4 s 1.228 / 1.239 mm (-0.9%, tolerance 6%); travel over
-    0.6-0.7 s 0.432 / 0.422 mm (+2.3%, tolerance 5%); spin rate -4.01 / -4.16 rad/s
-    (3.6%, tolerance 6%); radius of curvature 145.7 / 143.7 mm (+1.4%, tolerance 6%).
+    of the mass centre at 0.4 s 1.184 / 1.239 mm (-4.5%, tolerance 6%); travel over
+    0.6-0.7 s 0.433 / 0.422 mm (+2.5%, tolerance 5%); spin rate -3.94 / -4.16 rad/s
+    (5.2%, tolerance 6%); radius of curvature 145.8 / 143.7 mm (+1.5%, tolerance 6%)
+    (rod model at 20 elements with the patch contact; before 2026-12-13, 30 elements
+    and the point contact: 1.228, 0.432, -4.01, 145.7).
     Not compared: the fall itself (0.45-0.55 s), where the rod model's rod bounces back
     0.3 mm that the 3D one does not (its mean velocity is 18% lower over 0.7 s)."""
     (rod, rod_at), (fem, fem_at) = _both("heat-push", 0.7, "16x1x18")

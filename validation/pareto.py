@@ -1,7 +1,7 @@
 """Run time against error for the rod model, with the Pareto front marked.
 
-    python -m validation.pareto [--elements 8 16 32] [--rtol 1e-3 1e-4 1e-5]
-        [--integrators ros34pw2 kvaerno3] [--reference-elements 64] [--out DIR]
+    python -m validation.pareto [--elements 12 16 20 24 32] [--rtol 1e-3 1e-4]
+        [--integrators ros34pw2 kvaerno3] [--reference-elements 128] [--out DIR]
 
 The light-angle scene (60 deg) runs from rest until its velocity is steady (the scene's
 own stop rule), once per setting (elements x tolerance x integrator). The error of a
@@ -278,10 +278,10 @@ def main(argv=None) -> None:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", choices=["rod", "fem3d"], default="rod")
     ap.add_argument("--scene", default="light-angle")
-    ap.add_argument("--elements", type=int, nargs="+", default=[8, 16, 32])
-    ap.add_argument("--rtol", type=float, nargs="+", default=[1e-3, 1e-4, 1e-5])
+    ap.add_argument("--elements", type=int, nargs="+", default=[12, 16, 20, 24, 32])
+    ap.add_argument("--rtol", type=float, nargs="+", default=[1e-3, 1e-4])
     ap.add_argument("--integrators", nargs="+", default=["ros34pw2", "kvaerno3"])
-    ap.add_argument("--reference-elements", type=int, default=64)
+    ap.add_argument("--reference-elements", type=int, default=128)
     ap.add_argument("--measure", default="steady_velocity",
                     choices=["steady_velocity", "mean_velocity"])
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

@@ -1,0 +1,79 @@
+"""The rod model's ground contact against closed forms: the penalty pressure of a
+bent rod resting on the plane, wherever its lowest point falls between the nodes."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rodmodel import rod
+from rodmodel import rotations as rot
+from rodmodel.contact import ground_contact, positive_part_moments
+from rodmodel.scene import builtin_scene, with_updates
+
+jax.config.update("jax_enable_x64", True)
+
+
+def test_positive_part_moments_match_quadrature():
+    """int P+ ds, int s P+ ds and the touching length of random quadratics (no roots,
+    one, two, linear, flat) against a fine trapezoid rule."""
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        q = rng.normal(size=3) * [1.0, 3.0, 10.0]
+        q[2] *= rng.random() > 0.2  # some linear ones
+        lo, hi = (0.0, 0.5) if rng.random() < 0.3 else (-0.5, 0.5)
+        s = np.linspace(lo, hi, 100_001)
+        P = np.maximum(0.0, q[0] + q[1] * s + q[2] * s**2)
+        got = [float(a[0]) for a in positive_part_moments(
+            *(jnp.array([v]) for v in (*q, lo, hi)))]
+        want = [np.trapezoid(P, s), np.trapezoid(s * P, s), np.mean(P > 0) * (hi - lo)]
+        np.testing.assert_allclose(got, want, atol=1e-4 * (1 + abs(want[0])))
+
+
+def _resting_arc(n_elements: int, bottom_in_element: float, rc: float, depth: float):
+    """Nodes and frames of a rod bent to a circular arc of radius rc (vertical plane
+    x-z) that sinks `depth` into the ground at its lowest point, which falls at the
+    fraction `bottom_in_element` of an element near the rod's middle."""
+    scene = with_updates(builtin_scene("light-angle"), {"rod_model.n_elements": n_elements})
+    p = rod.make_params(scene)
+    R, l0 = scene.rod.radius, scene.rod.length / n_elements
+    s0 = -(n_elements // 2 + bottom_in_element) * l0  # arc length of node 0 from the bottom
+    theta = (s0 + l0 * np.arange(n_elements + 1)) / rc
+    zc = rc + R - depth
+    x = np.stack([rc * np.sin(theta), 0 * theta, zc - rc * np.cos(theta)], axis=1)
+    d3 = np.diff(x, axis=0)
+    d3 /= np.linalg.norm(d3, axis=1, keepdims=True)
+    d1 = np.broadcast_to([0.0, 1.0, 0.0], d3.shape)
+    frames = np.stack([d1, np.cross(d3, d1), d3], axis=2)
+    return p, jnp.asarray(x), jnp.asarray(frames), R
+
+
+# force tolerance: the patch parabola (tangents interpolated between the elements)
+# sits rc dtheta^4 / 55 above the circle at an element's middle (dtheta = l0 / rc): 0.13
+# um of the 1 um depth at 8 elements (force -18% there, the resultant's place is still
+# right), 8 nm at 16
+@pytest.mark.parametrize("n_elements, force_tol", [(8, 0.2), (16, 0.02), (64, 0.02),
+                                                   (160, 0.02)])
+def test_bent_rod_contact_force_acts_at_its_lowest_point(n_elements, force_tol):
+    """A rod bent to a 10 mm circle, sunk 1 um: the resultant of the contact forces
+    and couples is the integral of the penalty pressure, (k/l0) 4/3 d a with the
+    half-width a = sqrt(2 d rc^2 / (rc + R)), acting at the arc's lowest point (x = 0),
+    wherever that falls between the nodes: a contact narrower than an element
+    (8-16 elements), or spread over several (64, 160). A force pinned to fixed points
+    per element would sit up to half an element (0.8 mm at 8, 6 a) away."""
+    rc, depth = 10e-3, 1e-6
+    for frac in (0.0, 0.2, 0.5, 0.75):
+        p, x, R_, radius = _resting_arc(n_elements, frac, rc, depth)
+        f, couple = ground_contact(x, 0 * x, R_, jnp.zeros((n_elements, 3)), p)
+        f, couple = np.asarray(f), np.asarray(couple)
+        lab_couple = np.einsum("nij,nj->ni", np.asarray(R_), couple)
+        F = f.sum(axis=0)
+        M = np.cross(np.asarray(x), f).sum(axis=0) + lab_couple.sum(axis=0)
+        a = math.sqrt(2 * depth * rc**2 / (rc + radius))
+        expected = float(p.k_contact) / float(p.l0) * 4.0 / 3.0 * depth * a
+        assert F[2] == pytest.approx(expected, rel=force_tol)
+        assert abs(F[0]) < 1e-9 * F[2] and abs(F[1]) < 1e-9 * F[2]  # no friction at rest
+        x_resultant = -M[1] / F[2]
+        assert abs(x_resultant) < 0.02 * a, (frac, x_resultant, a)
