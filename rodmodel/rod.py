@@ -67,7 +67,7 @@ class RodParams(eqx.Module):
     mu: jax.Array
     k_contact: jax.Array  # N/m per element
     c_contact: jax.Array  # N s/m per element
-    smooth: jax.Array  # penetration smoothing length (m)
+    smooth: jax.Array  # a tenth of the static penetration (m): the contact centroid's regulariser
     v_slip: jax.Array  # friction regularisation speed (m/s)
     tau_r: jax.Array
     src_direction: jax.Array

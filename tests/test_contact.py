@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from rodmodel import rod
-from rodmodel import rotations as rot
 from rodmodel.contact import ground_contact, positive_part_moments
 from rodmodel.scene import builtin_scene, with_updates
 
