@@ -19,16 +19,18 @@ def test_positive_part_moments_match_quadrature():
     """int P+ ds, int s P+ ds and the touching length of random quadratics (no roots,
     one, two, linear, flat) against a fine trapezoid rule."""
     rng = np.random.default_rng(0)
-    for _ in range(300):
-        q = rng.normal(size=3) * [1.0, 3.0, 10.0]
-        q[2] *= rng.random() > 0.2  # some linear ones
-        lo, hi = (0.0, 0.5) if rng.random() < 0.3 else (-0.5, 0.5)
-        s = np.linspace(lo, hi, 100_001)
-        P = np.maximum(0.0, q[0] + q[1] * s + q[2] * s**2)
-        got = [float(a[0]) for a in positive_part_moments(
-            *(jnp.array([v]) for v in (*q, lo, hi)))]
-        want = [np.trapezoid(P, s), np.trapezoid(s * P, s), np.mean(P > 0) * (hi - lo)]
-        np.testing.assert_allclose(got, want, atol=1e-4 * (1 + abs(want[0])))
+    n = 300
+    q = rng.normal(size=(3, n)) * np.array([1.0, 3.0, 10.0])[:, None]
+    q[2] *= rng.random(n) > 0.2  # some linear ones
+    lo = np.where(rng.random(n) < 0.3, 0.0, -0.5)
+    hi = np.full(n, 0.5)
+    got = np.array(positive_part_moments(*(jnp.asarray(a) for a in (*q, lo, hi))))
+    u = np.linspace(0.0, 1.0, 20_001)
+    s = lo[:, None] + (hi - lo)[:, None] * u[None, :]  # (n, m)
+    P = np.maximum(0.0, q[0][:, None] + q[1][:, None] * s + q[2][:, None] * s**2)
+    want = np.array([np.trapezoid(P, s, axis=1), np.trapezoid(s * P, s, axis=1),
+                     np.mean(P > 0, axis=1) * (hi - lo)])
+    np.testing.assert_allclose(got, want, atol=1e-4 * (1 + np.abs(want[0]).max()))
 
 
 def _resting_arc(n_elements: int, bottom_in_element: float, rc: float, depth: float):
