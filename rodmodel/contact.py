@@ -66,8 +66,8 @@ def positive_part_moments(q0, q1, q2, lo, hi):
 
 
 def _patch_gap(x_n, tl_n, tr_n, tl_tr, s, l0, radius):
-    """The gap of _patch_section from the normal components alone (n,): the same
-    numbers with scalar operations (it runs three times per patch)."""
+    """Gap (n,) of the lowest point of the section at s (n,) of each patch, c(s).n -
+    R |n_perp(s)|, from the normal components alone (it runs three times per patch)."""
     lam = jnp.clip(0.5 + s / l0, 0.0, 1.0)
     z = x_n + 0.5 * s * (tl_n + tr_n) + s**2 / (2.0 * l0) * (tr_n - tl_n)
     t_len2 = (1.0 - lam) ** 2 + lam**2 + 2.0 * lam * (1.0 - lam) * tl_tr
@@ -76,16 +76,15 @@ def _patch_gap(x_n, tl_n, tr_n, tl_tr, s, l0, radius):
 
 
 def _patch_section(x, t_l, t_r, s, l0, n, radius):
-    """Centre c(s) (n,3), unit tangent (n,3), weight lambda of the right element (n,),
-    arm from the centre to the section's lowest point (n,3) and gap (n,) at s (n,)."""
+    """Centre c(s) (n,3), unit tangent (n,3), weight lambda of the right element (n,)
+    and arm from the centre to the section's lowest point (n,3) at s (n,)."""
     c = x + s[:, None] * 0.5 * (t_l + t_r) + (s**2 / (2.0 * l0))[:, None] * (t_r - t_l)
     lam = jnp.clip(0.5 + s / l0, 0.0, 1.0)  # 0 at the left element's centre, 1 at the right
     t = (1.0 - lam)[:, None] * t_l + lam[:, None] * t_r
     t = t / jnp.sqrt(jnp.sum(t**2, axis=-1, keepdims=True))
     n_perp = n[None, :] - jnp.sum(t * n, axis=-1, keepdims=True) * t
     n_perp_len = jnp.sqrt(jnp.sum(n_perp**2, axis=-1, keepdims=True) + 1e-30)
-    arm = -radius * n_perp / n_perp_len
-    return c, t, lam, arm, c @ n - radius * n_perp_len[:, 0]
+    return c, t, lam, -radius * n_perp / n_perp_len
 
 
 def ground_contact(x, v, R, w_body, p):
@@ -118,7 +117,7 @@ def ground_contact(x, v, R, w_body, p):
     # the resultant's point (the patch middle while it does not touch)
     eps = 1e-6 * p.smooth * l0
     s = (m1 + eps * mid) / (m0 + eps)
-    c, t, lam, arm, _ = _patch_section(x, t_l, t_r, s, l0, n, p.radius)
+    c, t, lam, arm = _patch_section(x, t_l, t_r, s, l0, n, p.radius)
 
     # velocity of the material point at the contact, a linear map of (v_i, w_l, w_r):
     # dc/dt at fixed s (the tangents turn with their elements) + the section's spin
