@@ -28,7 +28,8 @@ Stiffness from the scene's scales: the rod of weight per length q = rho g A
 resting on a Winkler penalty foundation sinks by delta with
 q = k_n (4/3) sqrt(2 R) delta^(3/2) (parabolic gap across the contact width);
 k_n is chosen so that delta = ``penetration`` * R (default 2e-3, the rod model's
-value), with a floor of 1e-3 E / R for scenes without gravity.
+value); without gravity k_n = 1e-3 E / R. The rod model integrates the same foundation
+across its sections (`rodmodel.contact.penalty_foundation` derives k_n and c_n for both).
 
 Friction (Coulomb, mu): per sample point an elastic tangential penalty
 k_t = ``stick_ratio`` * k_n (a stick predictor; stick distance = mu * delta /
@@ -85,17 +86,12 @@ def contact_law(rod, ground, *, penetration: float = 2e-3, stick_ratio: float = 
     (``scene.ground``), stiffness from the rod's weight, E and R (module doc)."""
     from rodmodel.scene import ground_frame
 
-    R = rod.radius
+    from rodmodel.contact import penalty_foundation
+
     n = np.asarray(ground_frame(ground)[2] if normal is None else normal, dtype=float)
-    q = rod.density * ground.gravity * rod.area
-    delta = penetration * R
-    k_weight = q / ((4.0 / 3.0) * math.sqrt(2.0 * R) * delta**1.5)
-    k_n = max(k_weight, 1e-3 * rod.youngs_modulus / R)
-    # the section on its contact strip (half-width sqrt(2 R delta)): stiffness per
-    # length k_n * 2 sqrt(2 R delta), mass per length rho A
-    omega_c = math.sqrt(k_n * 2.0 * math.sqrt(2.0 * R * delta) / (rod.density * rod.area))
-    return ContactLaw(jnp.asarray(n), float(k_n), float(0.1 * delta), float(ground.friction),
-                      float(stick_ratio * k_n), float(damping * 2.0 * k_n / omega_c))
+    found = penalty_foundation(rod, ground, penetration, damping)
+    return ContactLaw(jnp.asarray(n), float(found.k_n), float(0.1 * found.delta),
+                      float(ground.friction), float(stick_ratio * found.k_n), float(found.c_n))
 
 
 def lateral_quads(mesh) -> tuple[np.ndarray, int]:

@@ -1,5 +1,17 @@
 """Ground contact and Coulomb friction of the rod's circular cross-sections.
 
+The contact law is the one of the 3D reference (`fem3d.contact`): the plane is a
+Winkler penalty foundation, pressure k_n (Pa/m) times the local penetration, plus a
+dashpot c_n (Pa s/m) on the touching area (:func:`penalty_foundation` derives both from
+the scene, for both models). Integrated across a circular section that sinks by
+delta (the gap parabolic across the contact half-width sqrt(2 R delta)), it is the
+line load q(delta) = k_n (4/3) sqrt(2 R) delta^(3/2) and the dashpot line load
+c_n 2 sqrt(2 R delta) (-v_n). Why not a load linear in delta, scaled to the same
+static penetration delta_0: its tangent is 1.5x softer at delta_0 and its load
+sqrt(delta / delta_0) times smaller beyond it, so where the rod stood on its tips
+(heat-push's arch: only a wedge of the end patch touches) they sank 0.15 mm (11% of
+R; now 71 um), and the arch stood 4.5% lower than in 3D.
+
 The rod touches the plane along its N+1 node patches (node i stands for the arc from
 the middle of element i-1 to the middle of element i; the end patches are half as
 long). Within a patch the centreline is the parabola whose tangent runs linearly from
@@ -9,26 +21,59 @@ the director d3 of element i-1 to that of element i,
 
 and the gap of its sections' lowest points, c(s).n - R |n_perp(s)| (n_perp: the plane
 normal projected on the section plane), is interpolated by the quadratic through the
-patch's ends and middle. The penalty pressure (k_contact / l0) max(0, -gap(s)) is
-integrated over the patch in closed form; its resultant acts at its centroid s_bar.
+patch's ends and middle. The line load over it is integrated by
+:func:`penetration_moments`; its resultant acts at its centroid s_bar.
 Why not a fixed point per element: a bent rod rests on one or two contacts narrower
 than an element; pinned to fixed points their position is quantised to the element
 length, and the rolling speed converged at first order and not monotonically in the
 element count (light-angle: 1.4154, 1.3437, 1.3343, 1.3459 mm/s at 8, 12, 16, 24
 elements); taking each patch's lowest point instead over-weights contacts wider than
 a patch (first order again once l0 is below the contact width). The integral is right
-in both regimes. The normal force also has a contact damping (critical by default)
-that acts on the touching part of the patch, to keep impacts from ringing. Friction
-acts on the slip velocity of the material point at s_bar, the centreline's velocity
-plus the section's spin, omega x (r - c), so rolling without slip costs nothing; it is
-Coulomb's law regularised over the slip speed v_slip (a numerical parameter: results
-are reported converged in it). The loads are the transpose of that velocity map, so
-contact and friction do exactly the work their velocities say.
+in both regimes. Friction acts on the slip velocity of the material point at s_bar,
+the centreline's velocity plus the section's spin, omega x (r - c), so rolling
+without slip costs nothing; it is Coulomb's law regularised over the slip speed
+v_slip (a numerical parameter: results are reported converged in it). The loads are
+the transpose of that velocity map, so contact and friction do exactly the work
+their velocities say.
 """
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
+import numpy as np
 import jax.numpy as jnp
+
+
+class PenaltyFoundation(NamedTuple):
+    """The ground as a Winkler foundation (SI): k_n (Pa/m) pressure per penetration,
+    c_n (Pa s/m) dashpot on the touching area, delta (m) the penetration of the rod
+    lying flat under its own weight."""
+
+    k_n: float
+    c_n: float
+    delta: float
+
+
+def penalty_foundation(rod, ground, penetration: float, damping: float) -> PenaltyFoundation:
+    """The contact law of both models, from the scene's scales: a rod lying on the plane
+    sinks by ``penetration`` * R under its weight per length q = rho g A, with
+    q = k_n (4/3) sqrt(2 R) delta^(3/2) (without gravity: k_n = 1e-3 E / R). The
+    dashpot is the fraction ``damping`` of critical for the section on its contact strip
+    (stiffness per length k_n 2 sqrt(2 R delta), mass per length rho A): critical by
+    default, because the contact mode sqrt(g / delta) otherwise rings after every impact
+    (it halved the steps of the real-density light-angle transient and left the steady
+    velocity unchanged)."""
+    R = rod.radius
+    delta = penetration * R
+    if ground.gravity > 0:
+        k_n = rod.density * ground.gravity * rod.area / (
+            (4.0 / 3.0) * math.sqrt(2.0 * R) * delta**1.5)
+    else:
+        k_n = 1e-3 * rod.youngs_modulus / R
+    omega_c = math.sqrt(k_n * 2.0 * math.sqrt(2.0 * R * delta) / (rod.density * rod.area))
+    return PenaltyFoundation(k_n, damping * 2.0 * k_n / omega_c, delta)
 
 
 def _safe_divide(num, den, fallback):
@@ -38,31 +83,41 @@ def _safe_divide(num, den, fallback):
     return jnp.where(ok, num / jnp.where(ok, den, 1.0), fallback)
 
 
-def positive_part_moments(q0, q1, q2, lo, hi):
-    """Zeroth and first moments over [lo, hi] of P+(s) = max(0, q0 + q1 s + q2 s^2),
-    in closed form: (int P+ ds, int s P+ ds, length where P > 0), each (n,). The roots
-    of P split the interval into at most three pieces of one sign each."""
+# Gauss-Legendre in theta on [0, pi] after s = a + (b - a)(1 - cos theta)/2
+_THETA_X, _THETA_W = np.polynomial.legendre.leggauss(6)
+_THETA = 0.5 * np.pi * (_THETA_X + 1.0)
+_THETA_W = 0.5 * np.pi * _THETA_W * np.sin(_THETA)
+
+
+def penetration_moments(q0, q1, q2, lo, hi):
+    """int P+^(3/2) ds, int s P+^(3/2) ds and int P+^(1/2) ds over [lo, hi] of the
+    penetration P(s) = q0 + q1 s + q2 s^2, each (n,). The real roots of P and its vertex
+    cut [lo, hi] into at most four pieces, on each of which P has one sign and is
+    monotone; each piece is integrated by Gauss-Legendre in theta after
+    s = a + (b - a)(1 - cos theta)/2, under which P vanishes like theta^2 at a root end,
+    so the integrands are smooth (6 points: 2e-4 of the largest value over random
+    quadratics, tests/test_contact.py)."""
     disc = q1**2 - 4.0 * q0 * q2
     root = jnp.sqrt(jnp.where(disc > 0, disc, 0.0))
     # the numerically stable pair of roots: qq / q2 and q0 / qq
     qq = -0.5 * (q1 + jnp.where(q1 >= 0, root, -root))
-    r1 = jnp.clip(_safe_divide(qq, q2, lo), lo, hi)
-    r2 = jnp.clip(_safe_divide(q0, qq, lo), lo, hi)
     real = disc > 0
-    r1, r2 = jnp.where(real, r1, lo), jnp.where(real, r2, lo)
-    cuts = [lo, jnp.minimum(r1, r2), jnp.maximum(r1, r2), hi]
-    # antiderivatives of P and s P (Horner), at the cuts
-    F0 = [c * (q0 + c * (0.5 * q1 + c * q2 / 3.0)) for c in cuts]
-    F1 = [c * c * (0.5 * q0 + c * (q1 / 3.0 + 0.25 * c * q2)) for c in cuts]
-    m0 = m1 = length = 0.0
-    for k in range(3):
-        a, b = cuts[k], cuts[k + 1]
-        mid = 0.5 * (a + b)
-        on = (q0 + mid * (q1 + mid * q2) > 0) & (b > a)
-        m0 = m0 + jnp.where(on, F0[k + 1] - F0[k], 0.0)
-        m1 = m1 + jnp.where(on, F1[k + 1] - F1[k], 0.0)
-        length = length + jnp.where(on, b - a, 0.0)
-    return m0, m1, length
+    r1 = jnp.where(real, jnp.clip(_safe_divide(qq, q2, lo), lo, hi), lo)
+    r2 = jnp.where(real, jnp.clip(_safe_divide(q0, qq, lo), lo, hi), lo)
+    vertex = jnp.clip(_safe_divide(-q1, 2.0 * q2, lo), lo, hi)
+    cuts = jnp.sort(jnp.stack([lo, r1, r2, vertex, hi]), axis=0)
+    m32 = m32s = m12 = 0.0
+    for k in range(4):
+        a, b = cuts[k][:, None], cuts[k + 1][:, None]
+        s = a + (b - a) * (0.5 - 0.5 * np.cos(_THETA))
+        w = 0.5 * (b - a) * _THETA_W
+        P = q0[:, None] + s * (q1[:, None] + s * q2[:, None])
+        on = P > 0
+        sqrt_p = jnp.where(on, jnp.sqrt(jnp.where(on, P, 1.0)), 0.0)
+        m32 = m32 + jnp.sum(w * P * sqrt_p, axis=1)
+        m32s = m32s + jnp.sum(w * s * P * sqrt_p, axis=1)
+        m12 = m12 + jnp.sum(w * sqrt_p, axis=1)
+    return m32, m32s, m12
 
 
 def _patch_gap(x_n, tl_n, tr_n, tl_tr, s, l0, radius):
@@ -113,10 +168,10 @@ def ground_contact(x, v, R, w_body, p):
     q2 = -g2
     q1 = -(g1 - 2.0 * g2 * mid)
     q0 = -(g_mid - g1 * mid + g2 * mid**2)
-    m0, m1, touched = positive_part_moments(q0, q1, q2, lo, hi)
+    m32, m32s, m12 = penetration_moments(q0, q1, q2, lo, hi)
     # the resultant's point (the patch middle while it does not touch)
-    eps = 1e-6 * p.smooth * l0
-    s = (m1 + eps * mid) / (m0 + eps)
+    eps = 1e-6 * p.smooth**1.5 * l0
+    s = (m32s + eps * mid) / (m32 + eps)
     c, t, lam, arm = _patch_section(x, t_l, t_r, s, l0, n, p.radius)
 
     # velocity of the material point at the contact, a linear map of (v_i, w_l, w_r):
@@ -127,7 +182,7 @@ def ground_contact(x, v, R, w_body, p):
     v_point = (v + a_l[:, None] * jnp.cross(w_l, t_l) + a_r[:, None] * jnp.cross(w_r, t_r)
                + jnp.cross(w_sec, arm))
     vn = v_point @ n
-    fn = (p.k_contact * m0 - p.c_contact * touched * vn) / l0
+    fn = p.k_contact * m32 - p.c_contact * m12 * vn
     fn = jnp.maximum(fn, 0.0)
     f = fn[:, None] * n[None, :]
     if p.has_friction:

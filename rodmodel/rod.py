@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import rotations as rot
-from .contact import ground_contact
+from .contact import ground_contact, penalty_foundation
 from .scene import Scene, ground_frame
 from .stimulus import SectionTable, SourceArrays, section_eigenstrain, section_table, source_arrays
 
@@ -65,8 +65,8 @@ class RodParams(eqx.Module):
     gravity: jax.Array  # (3,) lab (m/s^2)
     normal: jax.Array  # (3,) ground normal
     mu: jax.Array
-    k_contact: jax.Array  # N/m per element
-    c_contact: jax.Array  # N s/m per element
+    k_contact: jax.Array  # line load per penetration^(3/2) (N m^-5/2), contact.py
+    c_contact: jax.Array  # line dashpot per penetration^(1/2) (N s m^-5/2)
     smooth: jax.Array  # a tenth of the static penetration (m): the contact centroid's regulariser
     v_slip: jax.Array  # friction regularisation speed (m/s)
     tau_r: jax.Array
@@ -120,17 +120,10 @@ def make_params(scene: Scene) -> RodParams:
     node_mass[[0, -1]] *= 0.5
     ex, ey, n = (np.array(v) for v in ground_frame(scene.ground))
     g_vec = np.array([0.0, 0.0, -scene.ground.gravity])
-    # contact penalty from the rod's own weight per element: it sinks by
-    # contact_penetration * R under its weight (without gravity, a bending force scale)
-    g_eff = scene.ground.gravity or E * I / (r.density * A * r.length**3)
-    w_e = r.density * A * l0 * g_eff
-    delta = m.contact_penetration * r.radius
-    k_c = w_e / delta
-    # critically damped by default: the contact mode (sqrt(g / delta), independent of the
-    # density) stops ringing after impacts, which halved the steps of the real-density
-    # light-angle transient and left the steady velocity unchanged (1.3343 mm/s at 0.3
-    # and at 1.0 of critical, 16 elements)
-    c_c = 2 * m.contact_damping * math.sqrt(k_c * r.density * A * l0)
+    # the ground: the 3D model's Winkler foundation integrated across the section
+    found = penalty_foundation(r, scene.ground, m.contact_penetration, m.contact_damping)
+    k_c = found.k_n * (4.0 / 3.0) * math.sqrt(2.0 * r.radius)
+    c_c = found.c_n * 2.0 * math.sqrt(2.0 * r.radius)
     t_ref = reference_time(scene)
     src = source_arrays(scene)
     s_edges = np.linspace(0.0, 1.0, N + 1)
@@ -155,7 +148,7 @@ def make_params(scene: Scene) -> RodParams:
         beta=f(scene.damping.time), node_mass=f(node_mass),
         body_inertia=f(r.density * l0 * np.array([I, I, 2 * I])),
         gravity=f(g_vec), normal=f(n), mu=f(scene.ground.friction),
-        k_contact=f(k_c), c_contact=f(c_c), smooth=f(0.1 * delta),
+        k_contact=f(k_c), c_contact=f(c_c), smooth=f(0.1 * found.delta),
         v_slip=f(m.slip_speed * r.radius / t_ref), tau_r=f(r.response_time),
         src_direction=f(src.direction), src_amplitude=f(src.amplitude),
         src_depth=f(src.depth), src_lit=f(lit), src_schedule_t=f(src.schedule_t),

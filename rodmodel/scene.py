@@ -182,13 +182,16 @@ class RodModelSettings:
             "undamped or tight-tolerance runs), 'verychord' (one per step: fastest on "
             "smooth runs, far slower through stiff transients)"))
     rtol: float = _q(1e-4, "", gt=0.0, lt=1.0, doc="relative tolerance of the step control")
-    atol: float = _q(1e-6, "", gt=0.0, lt=1.0, doc="absolute tolerance, in scaled units")
+    atol: float = _q(1e-4, "", gt=0.0, lt=1.0, doc="absolute tolerance, in scaled units "
+                     "(positions in R, velocities in R / t_ref); sets the steps of the "
+                     "default integrator")
     slip_speed: float = _q(0.002, "", gt=0.0, doc="friction regularisation: slip speed "
                            "scale as a fraction of the reference speed R/t_ref")
     contact_penetration: float = _q(2e-3, "", gt=0.0, lt=0.5, doc="penetration under the "
                                     "rod's own weight as a fraction of R (sets the penalty)")
     contact_damping: float = _q(1.0, "", ge=0.0, doc="normal contact damping as a fraction "
-                                "of critical (per element); only keeps impacts from ringing")
+                                "of critical (the section on its contact strip); only keeps "
+                                "impacts from ringing")
 
 
 @dataclass(frozen=True)

@@ -98,30 +98,32 @@ def _both(name: str, duration: float, mesh: str):
                                             "run.stop_when_steady": False})
     out = []
     for res in (simulate_rod(scene), simulate_fem(scene, mesh=mesh)):
-        cm = mass_centre(res.x)
-        at = lambda t: cm[int(np.argmin(np.abs(res.t - t)))]  # noqa: E731
+        # bound now: a closure over the loop's variables would read the last model's
+        # path for both (it did until 2026-12-13, and compared the 3D model with itself)
+        def at(t, cm=mass_centre(res.x), times=res.t):
+            return cm[int(np.argmin(np.abs(times - t)))]
+
         out.append((res.measures, at))
     return out
 
 
 def test_phototropic_start_agrees_with_the_3d_model():
-    """phototropic-flat (Fig. 4), 0.2 s from rest. Rod / 3D coarse: travel over
-    0.1-0.2 s, past the light's 0.05 s ramp and the first creep into the bend, 1.580 /
-    1.407 mm (+12%; 1.553 with the point contact of before 2026-12-13; tolerance 15%;
-    the 3D law of before 2026-12-12 rolled this window
-    37% faster than the rod model on light-angle, the same rod 10% heavier, and fails
-    it). The travel from rest differs more,
-    2.82 / 2.33 mm at 0.2 s (+21%, not asserted): the rod model creeps into its bend
-    faster while the light comes on (finite-strain Kelvin-Voigt of the strongly lit 3D
-    material, README "Known discrepancies"). Distance rolled per radian v / omega
-    0.3556 / 0.354 mm (0.5%, tolerance 2%: the kinematics of rolling on the ground,
-    which the two models must share)."""
+    """phototropic-flat (Fig. 4), 0.2 s from rest, the 3D model on a reduced mesh (16
+    around, 1 ring, 14 layers). Travel over 0.1-0.2 s, past the light's 0.05 s ramp and
+    the first creep into the bend: rod / 3D reduced / 3D coarse 1.529 / 1.389 / 1.407 mm
+    (+10.0% against the reduced mesh; +8.7% against coarse plus the reduced mesh's 1.3%,
+    rounded up: tolerance 12%). The travel from rest differs more, 2.75 / 2.34 mm at
+    0.2 s (+17%, not asserted): the rod model creeps into its bend faster while the light
+    comes on (finite-strain Kelvin-Voigt of the strongly lit 3D material, README "Known
+    discrepancies"). Distance rolled per radian v / omega 0.3557 / 0.3555 mm (0.06%,
+    tolerance 2%: the kinematics of rolling on the ground, which the two models must
+    share). Rod model at 20 elements (40: travel 1.526, v / omega 0.3562)."""
     (rod, rod_at), (fem, fem_at) = _both("phototropic-flat", 0.2, "16x1x14")
     for m, at in ((rod, rod_at), (fem, fem_at)):
         assert at(0.2)[1] > 1e-3  # toward the light (+y: the light's azimuth 0 side)
         assert abs(at(0.2)[0]) < 1e-6 and abs(m["heading_change"]) < 1e-6
         assert m["spin_rate"] < 0  # rolling, not sliding: the section turns about -x
     travel = [at(0.2)[1] - at(0.1)[1] for at in (rod_at, fem_at)]
-    assert abs(travel[0] / travel[1] - 1) < 0.15
+    assert abs(travel[0] / travel[1] - 1) < 0.12
     per_radian = [m["steady_velocity"] / -m["spin_rate"] for m in (rod, fem)]
     assert abs(per_radian[0] / per_radian[1] - 1) < 0.02

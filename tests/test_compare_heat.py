@@ -2,9 +2,13 @@
 catalogue scene as shipped, cut short, the 3D model on a reduced mesh (16 around, 1 ring,
 18 layers: 576 hex, ~1/3 of the coarse preset's). Mesh error of the reduced mesh against
 coarse: arch rise at 0.4 s 3.6%, push response at 0.45 s 0.5%, travel over 0.6-0.7 s
-0.4%, spin 1.9%, radius of curvature 3.6%; rod model 20 -> 40 elements < 0.3% (its
-default, 20 since 2026-12-13: the patch contact). A
-tolerance = the measured rod/3D-coarse difference + the reduced mesh's error, rounded up.
+0.4%, spin 1.9%, radius of curvature 3.6%; rod model 20 -> 40 elements < 0.3%. A
+tolerance = the measured rod/3D-coarse difference + the reduced mesh's error, rounded
+up; the numbers below are rod / 3D reduced / 3D coarse, rod model at 20 elements with
+the 3D model's contact law (2026-12-13). Both models' tips sink into the same penalty
+foundation where the arch stands on them (71 um in the rod model): the rise grows as the
+penalty stiffens (rod: 1.240 / 1.257 / 1.269 mm at contact_penetration 2e-3 / 1e-3 /
+5e-4 R), like for like in both models.
 """
 
 import pytest
@@ -14,18 +18,17 @@ from test_compare import _both
 
 def test_heat_push_arches_and_takes_the_push_as_in_3d():
     """0.45 s: the hot plate arches the rod (0-0.4 s: it stands on its ends) and the push
-    at 0.4 s starts tipping it toward +y. Rod / 3D coarse: rise of the mass centre at
-    0.4 s 1.184 / 1.239 mm (-4.5%, tolerance 6%: the rod model's tips sink 0.15 mm into
-    its line penalty, README "Known discrepancies"; with the point contact of before
-    2026-12-13, 1.228 at 30 elements, but falling with the element count as its tips
-    sank deeper: 1.247 / 1.208 at 20 / 40); its sideways travel at 0.45 s 0.592 /
-    0.603 mm (-1.8%, tolerance 3%). What follows (the fall and the rolling toward the
-    convex side) is the slow test below: the fall is where the 3D model's steps are
-    smallest (~4 of its 7 minutes on the 2-core machine)."""
+    at 0.4 s starts tipping it toward +y. Rise of the mass centre at 0.4 s 1.240 / 1.195
+    / 1.239 mm (+3.8% against the reduced mesh, +0.1% against coarse: tolerance 5%;
+    before 2026-12-13 the rod's load was linear in the penetration and its tips sank
+    0.15 mm: 1.184); sideways travel at 0.45 s 0.594 / 0.600 / 0.603 mm (-1.0%, -1.5%:
+    tolerance 3%). What follows (the fall and the rolling toward the convex side) is the
+    slow test below: the fall is where the 3D model's steps are smallest (~4 of its 7
+    minutes on the 2-core machine)."""
     (rod, rod_at), (fem, fem_at) = _both("heat-push", 0.45, "16x1x18")
     rise = [at(0.4)[2] - at(0.0)[2] for at in (rod_at, fem_at)]
     assert min(rise) > 0.5e-3  # arched: standing on its ends
-    assert abs(rise[0] / rise[1] - 1) < 0.06
+    assert abs(rise[0] / rise[1] - 1) < 0.05
     side = [at(0.45)[1] for at in (rod_at, fem_at)]
     assert min(side) > 0.2e-3 and abs(side[0] / side[1] - 1) < 0.03
 
@@ -33,20 +36,19 @@ def test_heat_push_arches_and_takes_the_push_as_in_3d():
 @pytest.mark.slow
 def test_heat_push_arches_tips_over_and_rolls_as_in_3d():
     """heat-push (Fig. 7), 0.7 s: the hot plate arches the rod (0-0.4 s), the push at
-    0.4 s tips it over, and it rolls toward +y (its convex side). Rod / 3D coarse: rise
-    of the mass centre at 0.4 s 1.184 / 1.239 mm (-4.5%, tolerance 6%); travel over
-    0.6-0.7 s 0.433 / 0.422 mm (+2.5%, tolerance 5%); spin rate -3.94 / -4.16 rad/s
-    (5.2%, tolerance 6%); radius of curvature 145.8 / 143.7 mm (+1.5%, tolerance 6%)
-    (rod model at 20 elements with the patch contact; before 2026-12-13, 30 elements
-    and the point contact: 1.228, 0.432, -4.01, 145.7).
-    Not compared: the fall itself (0.45-0.55 s), where the rod model's rod bounces back
-    0.3 mm that the 3D one does not (its mean velocity is 18% lower over 0.7 s)."""
+    0.4 s tips it over, and it rolls toward +y (its convex side). Rise of the mass centre
+    at 0.4 s as above (tolerance 5%); travel over 0.6-0.7 s 0.429 / 0.424 / 0.422 mm
+    (+1.1%, +1.6%: tolerance 3%); spin rate -4.28 / -4.08 / -4.16 rad/s (+5.0%, +3.0%:
+    tolerance 6%); radius of curvature 144.6 / 148.9 / 143.7 mm (-2.9%, +0.6%: tolerance
+    6%). Not compared: the fall itself (0.45-0.55 s), where the rod model's rod bounces
+    back 0.3 mm that the 3D one does not (its mean velocity over 0.7 s is 6.44 against
+    7.75 mm/s, -17%)."""
     (rod, rod_at), (fem, fem_at) = _both("heat-push", 0.7, "16x1x18")
     rise = [at(0.4)[2] - at(0.0)[2] for at in (rod_at, fem_at)]
     assert min(rise) > 0.5e-3  # arched: standing on its ends
-    assert abs(rise[0] / rise[1] - 1) < 0.06
+    assert abs(rise[0] / rise[1] - 1) < 0.05
     travel = [at(0.7)[1] - at(0.6)[1] for at in (rod_at, fem_at)]
     assert min(travel) > 0.2e-3  # rolling on toward +y after the push
-    assert abs(travel[0] / travel[1] - 1) < 0.05
+    assert abs(travel[0] / travel[1] - 1) < 0.03
     assert abs(rod["spin_rate"] / fem["spin_rate"] - 1) < 0.06
     assert abs(rod["radius_of_curvature"] / fem["radius_of_curvature"] - 1) < 0.06

@@ -9,28 +9,30 @@ import numpy as np
 import pytest
 
 from rodmodel import rod
-from rodmodel.contact import ground_contact, positive_part_moments
+from rodmodel.contact import ground_contact, penetration_moments
 from rodmodel.scene import builtin_scene, with_updates
 
 jax.config.update("jax_enable_x64", True)
 
 
-def test_positive_part_moments_match_quadrature():
-    """int P+ ds, int s P+ ds and the touching length of random quadratics (no roots,
-    one, two, linear, flat) against a fine trapezoid rule."""
+def test_penetration_moments_match_quadrature():
+    """int P+^(3/2) ds, int s P+^(3/2) ds and int P+^(1/2) ds of random quadratics (no
+    roots, one, two, linear, flat; vertices inside and outside) against a fine
+    trapezoid rule."""
     rng = np.random.default_rng(0)
     n = 300
     q = rng.normal(size=(3, n)) * np.array([1.0, 3.0, 10.0])[:, None]
     q[2] *= rng.random(n) > 0.2  # some linear ones
     lo = np.where(rng.random(n) < 0.3, 0.0, -0.5)
     hi = np.full(n, 0.5)
-    got = np.array(positive_part_moments(*(jnp.asarray(a) for a in (*q, lo, hi))))
-    u = np.linspace(0.0, 1.0, 20_001)
+    got = np.array(penetration_moments(*(jnp.asarray(a) for a in (*q, lo, hi))))
+    u = np.linspace(0.0, 1.0, 200_001)
     s = lo[:, None] + (hi - lo)[:, None] * u[None, :]  # (n, m)
     P = np.maximum(0.0, q[0][:, None] + q[1][:, None] * s + q[2][:, None] * s**2)
-    want = np.array([np.trapezoid(P, s, axis=1), np.trapezoid(s * P, s, axis=1),
-                     np.mean(P > 0, axis=1) * (hi - lo)])
-    np.testing.assert_allclose(got, want, atol=1e-4 * (1 + np.abs(want[0]).max()))
+    want = np.array([np.trapezoid(P**1.5, s, axis=1), np.trapezoid(s * P**1.5, s, axis=1),
+                     np.trapezoid(np.sqrt(P), s, axis=1)])
+    scale = np.abs(want).max(axis=1, keepdims=True)
+    np.testing.assert_array_less(np.abs(got - want) / scale, 5e-4)
 
 
 def _resting_arc(n_elements: int, bottom_in_element: float, rc: float, depth: float):
@@ -53,14 +55,14 @@ def _resting_arc(n_elements: int, bottom_in_element: float, rc: float, depth: fl
 
 # force tolerance: the patch parabola (tangents interpolated between the elements)
 # sits rc dtheta^4 / 55 above the circle at an element's middle (dtheta = l0 / rc): 0.13
-# um of the 1 um depth at 8 elements (force -18% there, the resultant's place is still
-# right), 8 nm at 16
-@pytest.mark.parametrize("n_elements, force_tol", [(8, 0.2), (16, 0.02), (64, 0.02),
+# um of the 1 um depth at 8 elements (the force goes as depth^2: up to -25% there, the
+# resultant's place is still right), 8 nm at 16
+@pytest.mark.parametrize("n_elements, force_tol", [(8, 0.3), (16, 0.02), (64, 0.02),
                                                    (160, 0.02)])
 def test_bent_rod_contact_force_acts_at_its_lowest_point(n_elements, force_tol):
     """A rod bent to a 10 mm circle, sunk 1 um: the resultant of the contact forces
-    and couples is the integral of the penalty pressure, (k/l0) 4/3 d a with the
-    half-width a = sqrt(2 d rc^2 / (rc + R)), acting at the arc's lowest point (x = 0),
+    and couples is the integral of the line load k (-gap)^(3/2) over the contact,
+    k d^(3/2) a 3 pi / 8 with the half-width a = sqrt(2 d rc^2 / (rc + R)), acting at the arc's lowest point (x = 0),
     wherever that falls between the nodes: a contact narrower than an element
     (8-16 elements), or spread over several (64, 160). A force pinned to fixed points
     per element would sit up to half an element (0.8 mm at 8, 6 a) away."""
@@ -73,7 +75,7 @@ def test_bent_rod_contact_force_acts_at_its_lowest_point(n_elements, force_tol):
         F = f.sum(axis=0)
         M = np.cross(np.asarray(x), f).sum(axis=0) + lab_couple.sum(axis=0)
         a = math.sqrt(2 * depth * rc**2 / (rc + radius))
-        expected = float(p.k_contact) / float(p.l0) * 4.0 / 3.0 * depth * a
+        expected = float(p.k_contact) * depth**1.5 * a * 3.0 * math.pi / 8.0
         assert F[2] == pytest.approx(expected, rel=force_tol)
         assert abs(F[0]) < 1e-9 * F[2] and abs(F[1]) < 1e-9 * F[2]  # no friction at rest
         x_resultant = -M[1] / F[2]

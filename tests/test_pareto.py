@@ -35,8 +35,8 @@ def test_pareto_front_of_a_known_set():
 
 
 def test_tiny_study_writes_table_and_plot(tmp_path):
-    # rtol 1e-6: the setting shares its compiled structure with a reference level
-    main(["--elements", "4", "--rtol", "1e-6", "--integrators", "ros34pw2",
+    # rtol = atol = 1e-6: the setting shares its compiled structure with a reference level
+    main(["--elements", "4", "--rtol", "1e-6", "--atol", "1e-6", "--integrators", "ros34pw2",
           "--reference-elements", "16", "--measure", "mean_velocity",
           "--set", "run.duration=0.1 s", "--set", "run.output_interval=0.02 s",
           "--out", str(tmp_path)])

@@ -1,12 +1,13 @@
 """Run time against error for the rod model, with the Pareto front marked.
 
     python -m validation.pareto [--elements 12 16 20 24 32] [--rtol 1e-3 1e-4]
-        [--integrators ros34pw2 kvaerno3] [--reference-elements 128] [--out DIR]
+        [--atol 1e-6 1e-4] [--integrators ros34pw2 kvaerno3] [--reference-elements 128]
+        [--out DIR]
 
 The light-angle scene (60 deg) runs from rest until its velocity is steady (the scene's
-own stop rule), once per setting (elements x tolerance x integrator). The error of a
+own stop rule), once per setting (elements x rtol x atol x integrator). The error of a
 setting is the relative difference of its steady velocity from the reference: the
-Richardson extrapolation of three runs at rtol 1e-6 with n/4, n/2 and n elements
+Richardson extrapolation of three runs at rtol = atol = 1e-6 with n/4, n/2 and n elements
 (n = --reference-elements), with the observed order (the finest run when the three are
 not monotone). The friction regularisation is held at the scene's value (its own error
 is in the README). Each setting is run twice and the second run is timed, so
@@ -48,7 +49,8 @@ from rodmodel.measures import richardson
 from rodmodel.scene import builtin_scene, with_updates
 from validation.compare import relative_difference
 
-FIELDS = ("integrator", "elements", "rtol", "velocity_mm_s", "error", "wall_s",
+REF_RTOL = REF_ATOL = 1e-6  # the reference runs' tolerances
+FIELDS = ("integrator", "elements", "rtol", "atol", "velocity_mm_s", "error", "wall_s",
           "compile_s", "steps", "simulated_s", "status", "pareto")
 FEM_FIELDS = ("mesh", "n_elements", "step_tolerance", "velocity_mm_s", "error", "wall_s",
               "steps", "newton_iterations", "status", "pareto")
@@ -115,29 +117,32 @@ def _timed(scene, measure: str) -> dict:
                 simulated_s=float(r.t[-1]), status=r.status)
 
 
-def study(scene, elements, rtols, integrators, reference_elements: int,
+def study(scene, elements, rtols, atols, integrators, reference_elements: int,
           measure: str = "steady_velocity", log=print) -> tuple[dict, list[dict]]:
     """The reference row and one row per setting (dicts with FIELDS)."""
     levels = [reference_elements // 4, reference_elements // 2, reference_elements]
     ref_runs = [_timed(with_updates(scene, {"rod_model.n_elements": n,
-                                            "rod_model.rtol": 1e-6}), measure)
+                                            "rod_model.rtol": REF_RTOL,
+                                            "rod_model.atol": REF_ATOL}), measure)
                 for n in levels]
     order, v_ref = richardson([1.0 / n for n in levels], [r["velocity_mm_s"] for r in ref_runs])
     if math.isnan(v_ref):  # not monotone: the finest level is the reference
         v_ref = ref_runs[-1]["velocity_mm_s"]
     ref = dict(ref_runs[-1], velocity_mm_s=v_ref, integrator=scene.rod_model.integrator,
-               elements=reference_elements, rtol=1e-6, error=0.0, order=order)
+               elements=reference_elements, rtol=REF_RTOL, atol=REF_ATOL, error=0.0,
+               order=order)
     log(f"reference: {v_ref:.5f} mm/s (extrapolated from {levels} elements at rtol "
-        f"1e-6: " + ", ".join(f"{r['velocity_mm_s']:.5f}" for r in ref_runs)
+        f"{REF_RTOL:.0e}, atol {REF_ATOL:.0e}: " + ", ".join(f"{r['velocity_mm_s']:.5f}" for r in ref_runs)
         + f"; observed order {order:.2f})")
     rows = []
-    for integ, n, rtol in itertools.product(integrators, elements, rtols):
+    for integ, n, rtol, atol in itertools.product(integrators, elements, rtols, atols):
         s = with_updates(scene, {"rod_model.integrator": integ, "rod_model.n_elements": n,
-                                 "rod_model.rtol": rtol})
-        row = dict(integrator=integ, elements=n, rtol=rtol, **_timed(s, measure))
+                                 "rod_model.rtol": rtol, "rod_model.atol": atol})
+        row = dict(integrator=integ, elements=n, rtol=rtol, atol=atol, **_timed(s, measure))
         row["error"] = abs(relative_difference(row["velocity_mm_s"], ref["velocity_mm_s"]))
         rows.append(row)
-        log(f"{integ:9s} {n:3d} el. rtol {rtol:.0e}: {row['velocity_mm_s']:.5f} mm/s, "
+        log(f"{integ:9s} {n:3d} el. rtol {rtol:.0e} atol {atol:.0e}: "
+            f"{row['velocity_mm_s']:.5f} mm/s, "
             f"error {100 * row['error']:.3f}%, {row['wall_s']:.2f} s wall "
             f"({row['steps']} steps, {row['status']})")
     mark_front(rows)
@@ -152,20 +157,22 @@ def write(ref: dict, rows: list[dict], out: Path) -> list[Path]:
         w.writerows([{**ref, "pareto": ""}] + rows)
     lines = [f"Reference: {ref['velocity_mm_s']:.5f} mm/s (Richardson extrapolation to "
              f"{ref['elements']}/4, /2, {ref['elements']} elements at rtol {ref['rtol']:.0e}, "
+             f"atol {ref['atol']:.0e}, "
              f"{ref['integrator']}; observed order {ref['order']:.2f}).", "",
-             "| integrator | elements | rtol | velocity mm/s | error % | wall s | steps | "
-             "Pareto |", "|---|---|---|---|---|---|---|---|"]
+             "| integrator | elements | rtol | atol | velocity mm/s | error % | wall s | "
+             "steps | Pareto |", "|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(rows, key=lambda r: r["wall_s"]):
         lines.append(f"| {r['integrator']} | {r['elements']} | {r['rtol']:.0e} | "
+                     f"{r['atol']:.0e} | "
                      f"{r['velocity_mm_s']:.5f} | {100 * r['error']:.3f} | "
                      f"{r['wall_s']:.2f} | {r['steps']} | {'yes' if r['pareto'] else ''} |")
     (out / "pareto.md").write_text("\n".join(lines) + "\n")
 
     plot_front(rows, group=lambda r: r["integrator"],
-               label=lambda r: f"{r['elements']}/{r['rtol']:.0e}",
+               label=lambda r: f"{r['elements']}/{r['rtol']:.0e}/{r['atol']:.0e}",
                xlabel="wall time after compile (s)",
                ylabel="relative error of the steady velocity",
-               title="rod model: run time against error (labels: elements/rtol)",
+               title="rod model: run time against error (labels: elements/rtol/atol)",
                path=out / "pareto.png")
     return [out / "pareto.csv", out / "pareto.md", out / "pareto.png"]
 
@@ -280,6 +287,8 @@ def main(argv=None) -> None:
     ap.add_argument("--scene", default="light-angle")
     ap.add_argument("--elements", type=int, nargs="+", default=[12, 16, 20, 24, 32])
     ap.add_argument("--rtol", type=float, nargs="+", default=[1e-3, 1e-4])
+    ap.add_argument("--atol", type=float, nargs="+", default=[1e-6, 1e-4],
+                    help="absolute tolerances (scaled units, as rod_model.atol)")
     ap.add_argument("--integrators", nargs="+", default=["ros34pw2", "kvaerno3"])
     ap.add_argument("--reference-elements", type=int, default=128)
     ap.add_argument("--measure", default="steady_velocity",
@@ -313,12 +322,13 @@ def main(argv=None) -> None:
     from rodmodel.scene import SceneError
 
     try:  # every setting is validated here, before any compute
-        for integ, n, rtol in itertools.product(args.integrators, args.elements, args.rtol):
+        for integ, n, rtol, atol in itertools.product(args.integrators, args.elements,
+                                                      args.rtol, args.atol):
             with_updates(scene, {"rod_model.integrator": integ, "rod_model.n_elements": n,
-                                 "rod_model.rtol": rtol})
+                                 "rod_model.rtol": rtol, "rod_model.atol": atol})
     except SceneError as err:
         ap.error(str(err))
-    ref, rows = study(scene, args.elements, args.rtol, args.integrators,
+    ref, rows = study(scene, args.elements, args.rtol, args.atol, args.integrators,
                       args.reference_elements, args.measure)
     for p in write(ref, rows, args.out):
         print(p)
