@@ -87,11 +87,11 @@ def cmd_map(args) -> int:
         n *= len(a.values)
     print(f"map of {scene.name}: {n} scenes, " + ", ".join(
         f"{a.key} = {a.values[0]:g}..{a.values[-1]:g} {a.unit} ({len(a.values)})" for a in axes))
-    ds = run_map(scene, axes, progress=not args.quiet)
+    ds = run_map(scene, axes, progress=not args.quiet, batch_size=args.batch_size)
     out = Path(args.out or Path("runs") / f"{scene.name}-map")
     files = write_map(ds, out)
     print(f"run time {ds.attrs['run_time_s']:.1f} s (+ {ds.attrs['compile_time_s']:.1f} s "
-          f"compile and first chunk); wrote " + ", ".join(str(f) for f in files))
+          f"compile and first chunks); wrote " + ", ".join(str(f) for f in files))
     return 0
 
 
@@ -192,6 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--vary", action="append", metavar="KEY=START:STOP:COUNT",
                            help="a field to vary, e.g. light.angle=30:90:7 (display units: "
                                 "deg, mm, MPa, s) or rod.diameter=0.58,0.76,1.32")
+            p.add_argument("--batch-size", type=int, default=1, metavar="N",
+                           help="scenes per jax.vmap batch (default 1: the fastest on "
+                                "the 2-core development machine, see validation/maps.py)")
         if name in ("fem", "compare"):
             p.add_argument("--mesh", help="mesh preset (coarse, medium, fine) or "
                            "AROUNDxRINGSxLAYERS, e.g. 16x1x14")

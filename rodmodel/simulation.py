@@ -137,11 +137,14 @@ def simulate(scene: Scene, progress: bool = False) -> RodResult:
     return res
 
 
-def simulate_batch(scenes: list[Scene], progress: bool = False) -> list[RodResult]:
+def simulate_batch(scenes: list[Scene], progress: bool = False,
+                   land_on_outputs: bool | None = None) -> list[RodResult]:
     """Integrate several scenes of the same structure at once (jax.vmap over the
     parameters): same element count, same kinds and numbers of sources and pushes, same
     run settings; the values (sizes, moduli, angles, amplitudes, times...) may differ.
     Failed members are returned with status "failed" and their good part, not raised.
+    ``land_on_outputs``: the steps end on the output times (default: for a single
+    scene, whose power budget needs the steps' own states; maps pass False).
     """
     import jax
     import jax.numpy as jnp
@@ -169,9 +172,10 @@ def simulate_batch(scenes: list[Scene], progress: bool = False) -> list[RodResul
     m = s0.rod_model
     # a single run lands its steps on the outputs (exact records for its power budget);
     # a batch (maps: no budgets reported) steps freely, ~25% fewer steps
+    land = B == 1 if land_on_outputs is None else land_on_outputs
     chunk = _batched_chunk(make_chunk(rod.vector_field, m.integrator, p0.n + 1, p0.width,
                                       m.rtol, m.atol, n_jumps, n_out, newton=m.newton,
-                                      land_on_outputs=B == 1))
+                                      land_on_outputs=land))
     scales = np.stack([np.asarray(rod.to_si(jnp.ones((1, p.width)), p))[0] for p in params])
     e_ref = np.array([energy_scale(s) for s in scenes])
 

@@ -48,6 +48,9 @@ def test_map_rejects_bad_vary_before_compute(capsys):
     assert "is empty" in capsys.readouterr().err
     assert main(["map", "light-angle", "--vary", "rod.diameter=-1,1", "--quiet"]) == 2
     assert "rod.diameter: must be greater than 0" in capsys.readouterr().err
+    assert main(["map", "light-angle", "--vary", "light.angle=40,60", "--batch-size", "0",
+                 "--quiet"]) == 2
+    assert "--batch-size must be at least 1" in capsys.readouterr().err
 
 
 def test_map_tiny(tmp_path, capsys):
@@ -58,8 +61,9 @@ def test_map_tiny(tmp_path, capsys):
     from rodmodel.scene import builtin_scene, with_updates
 
     sets = ["rod_model.n_elements=16", "run.duration='0.1 s'", "run.stop_when_steady=false"]
+    # both scenes in one jax.vmap batch: each member as if run alone
     args = ["map", "light-angle", "--vary", "light.angle=40,60", "--out", str(tmp_path),
-            "--quiet"]
+            "--quiet", "--batch-size", "2"]
     for s in sets:
         args += ["--set", s]
     assert main(args) == 0

@@ -1,7 +1,15 @@
-"""Parameter maps with the rod model: every combination of the varied fields, run as
-one batch (jax.vmap over the scene parameters).
+"""Parameter maps with the rod model: every combination of the varied fields, run in
+batches of ``--batch-size`` scenes (jax.vmap over the scene parameters).
 
     stimroll map light-angle --vary light.angle=30:90:7 --vary rod.diameter=0.58,0.76,1.32
+        [--batch-size 1]
+
+Batch size: a batch steps in lockstep until its slowest member is steady, at the step
+its stiffest member needs, so on a CPU it pays only where vmap has cores to spread
+over. On the 2-core development machine (32-scene light-angle map, 20 elements,
+2026-12-13) one scene at a time took 57.6 s, batches of 4 61.8 s, of 8 68.4 s, one
+batch of 32 96.5 s: the default is 1. Every batch size compiles once (a short last
+batch is padded).
 
 A range is START:STOP:COUNT (inclusive, evenly spaced) or a comma list; plain numbers
 are in the field's display unit (deg for angles, mm for lengths, MPa for moduli, s for
@@ -67,14 +75,33 @@ def map_scenes(scene: Scene, axes: list[Axis]) -> list[Scene]:
             for combo in itertools.product(*(a.values for a in axes))]
 
 
-def run_map(scene: Scene, axes: list[Axis], progress: bool = False):
+def run_map(scene: Scene, axes: list[Axis], progress: bool = False, batch_size: int = 1):
     """Run the map; returns an xarray.Dataset with one variable per output (SI)."""
     import xarray as xr
 
     from rodmodel.simulation import simulate_batch
 
+    if batch_size < 1:
+        raise SceneError(f"map: --batch-size must be at least 1, got {batch_size}")
     scenes = map_scenes(scene, axes)
-    results = simulate_batch(scenes, progress=progress)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(scenes), unit="scene")
+    results, run_time, compile_time = [], 0.0, 0.0
+    for i in range(0, len(scenes), batch_size):
+        batch = scenes[i:i + batch_size]
+        pad = [batch[-1]] * (batch_size - len(batch)) if len(scenes) > batch_size else []
+        # maps report no power budgets: the steps need not land on the outputs
+        res = simulate_batch(batch + pad, land_on_outputs=False)[:len(batch)]
+        run_time += res[0].run_time
+        compile_time += res[0].compile_time
+        results += res
+        if bar:
+            bar.update(len(batch))
+    if bar:
+        bar.close()
     shape = tuple(len(a.values) for a in axes)
     data = {}
     for name in OUTPUTS:
@@ -85,7 +112,7 @@ def run_map(scene: Scene, axes: list[Axis], progress: bool = False):
     coords = {a.key: (a.key, np.array(a.values), {"units": a.unit}) for a in axes}
     ds = xr.Dataset(data, coords=coords, attrs={
         "scene": scene.name, "model": "rodmodel",
-        "run_time_s": results[0].run_time, "compile_time_s": results[0].compile_time})
+        "run_time_s": run_time, "compile_time_s": compile_time, "batch_size": batch_size})
     for name, unit in zip(OUTPUTS, ("m/s", "m/s", "rad", "m", "rad/s")):
         ds[name].attrs["units"] = unit
     return ds
