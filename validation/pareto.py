@@ -132,7 +132,8 @@ def study(scene, elements, rtols, atols, integrators, reference_elements: int,
                elements=reference_elements, rtol=REF_RTOL, atol=REF_ATOL, error=0.0,
                order=order)
     log(f"reference: {v_ref:.5f} mm/s (extrapolated from {levels} elements at rtol "
-        f"{REF_RTOL:.0e}, atol {REF_ATOL:.0e}: " + ", ".join(f"{r['velocity_mm_s']:.5f}" for r in ref_runs)
+        f"{REF_RTOL:.0e}, atol {REF_ATOL:.0e}: "
+        + ", ".join(f"{r['velocity_mm_s']:.5f}" for r in ref_runs)
         + f"; observed order {order:.2f})")
     rows = []
     for integ, n, rtol, atol in itertools.product(integrators, elements, rtols, atols):
