@@ -56,6 +56,13 @@ class PenaltyFoundation(NamedTuple):
     delta: float
 
 
+def section_factors(radius: float) -> tuple[float, float]:
+    """The foundation integrated across a section of radius R that sinks by delta:
+    line load = k_n * a * delta^(3/2), line dashpot (and tangent stiffness per k_n) =
+    c_n * b * delta^(1/2); returns (a, b) = ((4/3) sqrt(2 R), 2 sqrt(2 R))."""
+    return (4.0 / 3.0) * math.sqrt(2.0 * radius), 2.0 * math.sqrt(2.0 * radius)
+
+
 def penalty_foundation(rod, ground, penetration: float, damping: float) -> PenaltyFoundation:
     """The contact law of both models, from the scene's scales: a rod lying on the plane
     sinks by ``penetration`` * R under its weight per length q = rho g A, with
@@ -67,12 +74,12 @@ def penalty_foundation(rod, ground, penetration: float, damping: float) -> Penal
     velocity unchanged)."""
     R = rod.radius
     delta = penetration * R
+    load, tangent = section_factors(R)
     if ground.gravity > 0:
-        k_n = rod.density * ground.gravity * rod.area / (
-            (4.0 / 3.0) * math.sqrt(2.0 * R) * delta**1.5)
+        k_n = rod.density * ground.gravity * rod.area / (load * delta**1.5)
     else:
         k_n = 1e-3 * rod.youngs_modulus / R
-    omega_c = math.sqrt(k_n * 2.0 * math.sqrt(2.0 * R * delta) / (rod.density * rod.area))
+    omega_c = math.sqrt(k_n * tangent * math.sqrt(delta) / (rod.density * rod.area))
     return PenaltyFoundation(k_n, damping * 2.0 * k_n / omega_c, delta)
 
 
@@ -120,11 +127,23 @@ def penetration_moments(q0, q1, q2, lo, hi):
     return m32, m32s, m12
 
 
+def _parabola(x, t_l, t_r, s, l0):
+    """The patch centreline c(s) (module doc); works on vectors (s broadcast) or on
+    their normal components alone."""
+    return x + 0.5 * s * (t_l + t_r) + s**2 / (2.0 * l0) * (t_r - t_l)
+
+
+def _right_weight(s, l0):
+    """Weight lambda of the right element at s: 0 at the left element's centre, 1 at
+    the right one's."""
+    return jnp.clip(0.5 + s / l0, 0.0, 1.0)
+
+
 def _patch_gap(x_n, tl_n, tr_n, tl_tr, s, l0, radius):
     """Gap (n,) of the lowest point of the section at s (n,) of each patch, c(s).n -
     R |n_perp(s)|, from the normal components alone (it runs three times per patch)."""
-    lam = jnp.clip(0.5 + s / l0, 0.0, 1.0)
-    z = x_n + 0.5 * s * (tl_n + tr_n) + s**2 / (2.0 * l0) * (tr_n - tl_n)
+    lam = _right_weight(s, l0)
+    z = _parabola(x_n, tl_n, tr_n, s, l0)
     t_len2 = (1.0 - lam) ** 2 + lam**2 + 2.0 * lam * (1.0 - lam) * tl_tr
     t_n2 = ((1.0 - lam) * tl_n + lam * tr_n) ** 2 / t_len2
     return z - radius * jnp.sqrt(jnp.maximum(1.0 - t_n2, 0.0) + 1e-30)
@@ -133,8 +152,8 @@ def _patch_gap(x_n, tl_n, tr_n, tl_tr, s, l0, radius):
 def _patch_section(x, t_l, t_r, s, l0, n, radius):
     """Centre c(s) (n,3), unit tangent (n,3), weight lambda of the right element (n,)
     and arm from the centre to the section's lowest point (n,3) at s (n,)."""
-    c = x + s[:, None] * 0.5 * (t_l + t_r) + (s**2 / (2.0 * l0))[:, None] * (t_r - t_l)
-    lam = jnp.clip(0.5 + s / l0, 0.0, 1.0)  # 0 at the left element's centre, 1 at the right
+    c = _parabola(x, t_l, t_r, s[:, None], l0)
+    lam = _right_weight(s, l0)
     t = (1.0 - lam)[:, None] * t_l + lam[:, None] * t_r
     t = t / jnp.sqrt(jnp.sum(t**2, axis=-1, keepdims=True))
     n_perp = n[None, :] - jnp.sum(t * n, axis=-1, keepdims=True) * t
@@ -159,8 +178,8 @@ def ground_contact(x, v, R, w_body, p):
 
     # the gap along each patch, the quadratic through its ends and middle
     mid = 0.5 * (lo + hi)
-    g_lo, g_mid, g_hi = (_patch_gap(x @ n, t_l @ n, t_r @ n, jnp.sum(t_l * t_r, -1), s,
-                                    l0, p.radius) for s in (lo, mid, hi))
+    normal_parts = (x @ n, t_l @ n, t_r @ n, jnp.sum(t_l * t_r, -1))
+    g_lo, g_mid, g_hi = (_patch_gap(*normal_parts, s, l0, p.radius) for s in (lo, mid, hi))
     h = hi - lo
     g1 = (g_hi - g_lo) / h
     g2 = 2.0 * (g_hi - 2.0 * g_mid + g_lo) / h**2

@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import rotations as rot
-from .contact import ground_contact, penalty_foundation
+from .contact import ground_contact, penalty_foundation, section_factors
 from .scene import Scene, ground_frame
 from .stimulus import SectionTable, SourceArrays, section_eigenstrain, section_table, source_arrays
 
@@ -122,8 +122,8 @@ def make_params(scene: Scene) -> RodParams:
     g_vec = np.array([0.0, 0.0, -scene.ground.gravity])
     # the ground: the 3D model's Winkler foundation integrated across the section
     found = penalty_foundation(r, scene.ground, m.contact_penetration, m.contact_damping)
-    k_c = found.k_n * (4.0 / 3.0) * math.sqrt(2.0 * r.radius)
-    c_c = found.c_n * 2.0 * math.sqrt(2.0 * r.radius)
+    load, dashpot = section_factors(r.radius)
+    k_c, c_c = found.k_n * load, found.c_n * dashpot
     t_ref = reference_time(scene)
     src = source_arrays(scene)
     s_edges = np.linspace(0.0, 1.0, N + 1)

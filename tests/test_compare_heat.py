@@ -5,7 +5,7 @@ coarse: arch rise at 0.4 s 3.6%, push response at 0.45 s 0.5%, travel over 0.6-0
 0.4%, spin 1.9%, radius of curvature 3.6%; rod model 20 -> 40 elements < 0.3%. A
 tolerance = the measured rod/3D-coarse difference + the reduced mesh's error, rounded
 up; the numbers below are rod / 3D reduced / 3D coarse, rod model at 20 elements with
-the 3D model's contact law (2026-12-13). Both models' tips sink into the same penalty
+the 3D model's contact law and atol 1e-4 (2026-12-13). Both models' tips sink into the same penalty
 foundation where the arch stands on them (71 um in the rod model): the rise grows as the
 penalty stiffens (rod: 1.240 / 1.257 / 1.269 mm at contact_penetration 2e-3 / 1e-3 /
 5e-4 R), like for like in both models.
@@ -21,8 +21,9 @@ def test_heat_push_arches_and_takes_the_push_as_in_3d():
     at 0.4 s starts tipping it toward +y. Rise of the mass centre at 0.4 s 1.240 / 1.195
     / 1.239 mm (+3.8% against the reduced mesh, +0.1% against coarse: tolerance 5%;
     before 2026-12-13 the rod's load was linear in the penetration and its tips sank
-    0.15 mm: 1.184); sideways travel at 0.45 s 0.594 / 0.600 / 0.603 mm (-1.0%, -1.5%:
-    tolerance 3%). What follows (the fall and the rolling toward the convex side) is the
+    0.15 mm: 1.184); sideways travel at 0.45 s 0.605 / 0.600 / 0.603 mm (+0.9%, +0.4%:
+    tolerance 3%; 0.594 at atol 1e-6, the push response is the most tolerance-sensitive
+    number here). What follows (the fall and the rolling toward the convex side) is the
     slow test below: the fall is where the 3D model's steps are smallest (~4 of its 7
     minutes on the 2-core machine)."""
     (rod, rod_at), (fem, fem_at) = _both("heat-push", 0.45, "16x1x18")
@@ -37,11 +38,11 @@ def test_heat_push_arches_and_takes_the_push_as_in_3d():
 def test_heat_push_arches_tips_over_and_rolls_as_in_3d():
     """heat-push (Fig. 7), 0.7 s: the hot plate arches the rod (0-0.4 s), the push at
     0.4 s tips it over, and it rolls toward +y (its convex side). Rise of the mass centre
-    at 0.4 s as above (tolerance 5%); travel over 0.6-0.7 s 0.429 / 0.424 / 0.422 mm
-    (+1.1%, +1.6%: tolerance 3%); spin rate -4.28 / -4.08 / -4.16 rad/s (+5.0%, +3.0%:
-    tolerance 6%); radius of curvature 144.6 / 148.9 / 143.7 mm (-2.9%, +0.6%: tolerance
+    at 0.4 s as above (tolerance 5%); travel over 0.6-0.7 s 0.430 / 0.424 / 0.422 mm
+    (+1.4%, +1.9%: tolerance 3%); spin rate -4.29 / -4.08 / -4.16 rad/s (+5.2%, +3.1%:
+    tolerance 6%); radius of curvature 144.8 / 148.9 / 143.7 mm (-2.7%, +0.8%: tolerance
     6%). Not compared: the fall itself (0.45-0.55 s), where the rod model's rod bounces
-    back 0.3 mm that the 3D one does not (its mean velocity over 0.7 s is 6.44 against
+    back 0.3 mm that the 3D one does not (its mean velocity over 0.7 s is 6.43 against
     7.75 mm/s, -17%)."""
     (rod, rod_at), (fem, fem_at) = _both("heat-push", 0.7, "16x1x18")
     rise = [at(0.4)[2] - at(0.0)[2] for at in (rod_at, fem_at)]
