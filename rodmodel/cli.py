@@ -3,7 +3,8 @@
     stimroll scenes                      list the built-in scenes
     stimroll show NAME                   print a scene as TOML (to copy and edit)
     stimroll run NAME|FILE [--out DIR] [--set key=value ...] [--quiet]
-    stimroll map NAME|FILE --vary KEY=START:STOP:COUNT [--vary ...]
+    stimroll steady NAME|FILE [--set ...]  steady rolling as a relative equilibrium
+    stimroll map NAME|FILE --vary KEY=START:STOP:COUNT [--vary ...] [--method steady|simulate]
     stimroll figures [fig11 ...] [--quick]  regenerate the paper's figures
     stimroll fem NAME|FILE ...           the 3D reference (fem3d)
     stimroll compare NAME|FILE ...       both models on the same scene
@@ -13,6 +14,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tomllib
@@ -87,12 +89,42 @@ def cmd_map(args) -> int:
         n *= len(a.values)
     print(f"map of {scene.name}: {n} scenes, " + ", ".join(
         f"{a.key} = {a.values[0]:g}..{a.values[-1]:g} {a.unit} ({len(a.values)})" for a in axes))
-    ds = run_map(scene, axes, progress=not args.quiet, batch_size=args.batch_size)
+    ds = run_map(scene, axes, progress=not args.quiet, batch_size=args.batch_size,
+                 method=args.method)
     out = Path(args.out or Path("runs") / f"{scene.name}-map")
     files = write_map(ds, out)
     print(f"run time {ds.attrs['run_time_s']:.1f} s (+ {ds.attrs['compile_time_s']:.1f} s "
           f"compile and first chunks); wrote " + ", ".join(str(f) for f in files))
     return 0
+
+
+def cmd_steady(args) -> int:
+    _enable_compilation_cache()
+    import json
+
+    from .steady import solve_steady
+
+    scene = _scene(args)
+    sol = solve_steady(scene)
+    out = Path(args.out or Path("runs") / f"{scene.name}-steady")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(sol.summary(), indent=2, default=float))
+    m = sol.measures
+    print(f"{scene.name}: steady state {sol.status} ({sol.iterations} Newton iterations, "
+          f"residual {sol.residual:.1e}, {sol.run_time:.2f} s)")
+    if m:
+        print(f"  velocity         {m['steady_velocity'] * 1e3:.4g} mm/s toward "
+              f"{math.degrees(m['rolling_direction_angle']):.1f} deg (ground frame)\n"
+              f"  spin             {m['spin_rate']:.4g} rad/s\n"
+              f"  radius of curv.  {m['radius_of_curvature'] * 1e3:.4g} mm\n"
+              f"  fastest growth   {sol.growth_rate:.3g} /s (stable: no mode grows e-fold "
+              f"within the run's {scene.run.duration:g} s)\n"
+              f"  settling time    {m['settling_time']:.3g} s (slowest mode's decay)")
+        if math.isfinite(sol.odd_growth_rate):
+            print(f"  mirror-odd modes {sol.odd_growth_rate:.3g} /s (a symmetric run excites "
+                  "them only by round-off)")
+    print(f"written {out}/summary.json")
+    return 0 if sol.status in ("stable", "drifting") else 1
 
 
 def cmd_figures(args) -> int:
@@ -177,7 +209,9 @@ def build_parser() -> argparse.ArgumentParser:
     val.set_defaults(fn=cmd_validate)
     for name, fn, hlp in [("show", cmd_show, "print a scene as TOML"),
                           ("run", cmd_run, "run a scene with the rod model"),
-                          ("map", cmd_map, "parameter map with the rod model (batched)"),
+                          ("steady", cmd_steady, "steady rolling of a scene as a relative "
+                           "equilibrium (rod model, seconds)"),
+                          ("map", cmd_map, "parameter map with the rod model"),
                           ("fem", cmd_fem, "run a scene with the 3D FE reference"),
                           ("compare", cmd_compare, "run a scene in both models, side by side")]:
         p = sub.add_parser(name, help=hlp)
@@ -192,9 +226,14 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--vary", action="append", metavar="KEY=START:STOP:COUNT",
                            help="a field to vary, e.g. light.angle=30:90:7 (display units: "
                                 "deg, mm, MPa, s) or rod.diameter=0.58,0.76,1.32")
+            p.add_argument("--method", default="steady", choices=("steady", "simulate"),
+                           help="steady (default): solve each point's steady rolling, "
+                                "continued from its neighbour; simulate: integrate each "
+                                "point in time (also gives mean velocity and heading)")
             p.add_argument("--batch-size", type=int, default=1, metavar="N",
-                           help="scenes per jax.vmap batch (default 1: the fastest on "
-                                "the 2-core development machine, see validation/maps.py)")
+                           help="--method simulate: scenes per jax.vmap batch (default 1: "
+                                "the fastest on the 2-core development machine, see "
+                                "validation/maps.py)")
         if name in ("fem", "compare"):
             p.add_argument("--mesh", help="mesh preset (coarse, medium, fine) or "
                            "AROUNDxRINGSxLAYERS, e.g. 16x1x14")

@@ -275,6 +275,51 @@ def make_solver(name: str, n_blocks: int, width: int, newton: str = "newton"):
 DT_MIN = 1e-9  # smallest step, in units of the scene's reference time
 
 
+class SnapToOutputs(diffrax.AbstractAdaptiveStepSizeController):
+    """Wraps a step-size controller: a proposed step that would end just short of an
+    output time (by less than 1e-6 of its length) is stretched to end on it.
+
+    Why: ClipStepSizeController(step_ts=...) would follow such a step with a sliver of a
+    few ulps to land on the output, and the PID's next proposal (a few slivers long)
+    falls below dtmin, which fails the solve (diffrax 0.7.2). It happened starting a
+    chunk at an exact equilibrium (zero error estimate: every step grows by factormax
+    from a first step that divides the output interval): a steady state restarted with
+    `simulate(scene, initial=...)` stopped with a false blow-up."""
+
+    inner: diffrax.AbstractAdaptiveStepSizeController
+    ts: Any  # (n,) increasing output times
+
+    @property
+    def rtol(self):
+        return self.inner.rtol
+
+    @property
+    def atol(self):
+        return self.inner.atol
+
+    @property
+    def norm(self):
+        return self.inner.norm
+
+    def wrap(self, direction):
+        return SnapToOutputs(self.inner.wrap(direction), self.ts)
+
+    def _snap(self, t0, t1):
+        i = jnp.clip(jnp.searchsorted(self.ts, t1), 0, len(self.ts) - 1)
+        gap = self.ts[i] - t1
+        return jnp.where((gap > 0) & (gap < 1e-6 * (t1 - t0)), self.ts[i], t1)
+
+    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
+        t1, state = self.inner.init(terms, t0, t1, y0, dt0, args, func, error_order)
+        return self._snap(t0, t1), state
+
+    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order,
+                        controller_state):
+        keep, next_t0, next_t1, jump, state, result = self.inner.adapt_step_size(
+            t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state)
+        return keep, next_t0, self._snap(next_t0, next_t1), jump, state, result
+
+
 @functools.lru_cache(maxsize=32)
 def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: float,
                atol: float, n_jumps: int, n_out: int, max_steps: int = 100_000,
@@ -303,9 +348,10 @@ def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: f
         # (beta S dsigma^2 of the interpolation noise inflated the recorded viscous
         # power by 12% on light-angle: 393 against 350 uW)
         ts = t0 + dt_out * jnp.arange(1, n_out + 1)
+        pid = diffrax.PIDController(rtol=rtol, atol=atol, pcoeff=0.3, icoeff=0.4,
+                                    factormax=3.0, dtmin=DT_MIN, force_dtmin=False)
         controller = diffrax.ClipStepSizeController(
-            diffrax.PIDController(rtol=rtol, atol=atol, pcoeff=0.3, icoeff=0.4,
-                                  factormax=3.0, dtmin=DT_MIN, force_dtmin=False),
+            SnapToOutputs(pid, ts) if land_on_outputs else pid,
             step_ts=ts if land_on_outputs else None, jump_ts=jump_ts if n_jumps else None)
         sol = diffrax.diffeqsolve(
             term, solver, t0, ts[-1], dt0, y0, args=params,

@@ -128,23 +128,27 @@ class RodResult:
         return window_mean(self.t, self.power(), self.scene.run.steady_window)
 
 
-def simulate(scene: Scene, progress: bool = False) -> RodResult:
+def simulate(scene: Scene, progress: bool = False, initial=None) -> RodResult:
     """Integrate `scene` with the rod model. Raises SimulationError on blow-up (with the
-    trajectory up to the last good state attached)."""
-    res = simulate_batch([scene], progress=progress)[0]
+    trajectory up to the last good state attached). ``initial``: the state at t = 0,
+    (N+1, W) SI in the rod model's layout (RodResult.states()[k], SteadyRolling.state);
+    default: the straight rod at rest on the ground."""
+    res = simulate_batch([scene], progress=progress,
+                         initial=None if initial is None else [initial])[0]
     if res.status == "failed":
         raise SimulationError(f"{scene.name}: {res.message}", res)
     return res
 
 
 def simulate_batch(scenes: list[Scene], progress: bool = False,
-                   land_on_outputs: bool | None = None) -> list[RodResult]:
+                   land_on_outputs: bool | None = None, initial=None) -> list[RodResult]:
     """Integrate several scenes of the same structure at once (jax.vmap over the
     parameters): same element count, same kinds and numbers of sources and pushes, same
     run settings; the values (sizes, moduli, angles, amplitudes, times...) may differ.
     Failed members are returned with status "failed" and their good part, not raised.
     ``land_on_outputs``: the steps end on the output times (default: for a single
     scene, whose power budget needs the steps' own states; maps pass False).
+    ``initial``: one SI start state (N+1, W) per scene (see `simulate`).
     """
     import jax
     import jax.numpy as jnp
@@ -158,7 +162,11 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
     p0, s0 = params[0], scenes[0]
     B = len(scenes)
     P = jax.tree.map(lambda *a: jnp.stack(a), *params)
-    Y = jnp.stack([rod.initial_state(s, p) for s, p in zip(scenes, params)])
+    if initial is None:
+        Y = jnp.stack([rod.initial_state(s, p) for s, p in zip(scenes, params)])
+    else:
+        Y = jnp.stack([rod.to_scaled(jnp.asarray(_start_state(y, s, p)), p)
+                       for y, s, p in zip(initial, scenes, params)])
     T = np.array([float(p.t_scale) for p in params])
     run = s0.run
     dt_out = run.output_interval
@@ -285,6 +293,17 @@ def _check_same_structure(scenes, params) -> None:
         if len(loading_events(s)) != len(loading_events(ref_scene)):
             raise SceneError(f"scenes {ref_scene.name!r} and {s.name!r} have different "
                              "numbers of schedule points; a batch needs the same")
+
+
+def _start_state(y, scene: Scene, p) -> np.ndarray:
+    y = np.asarray(y, dtype=float)
+    if y.shape != (p.n + 1, p.width):
+        raise SceneError(f"{scene.name}: initial state of shape {y.shape}; this scene needs "
+                         f"{(p.n + 1, p.width)} (rod_model.n_elements + 1 rows, "
+                         f"{p.width} columns: x, v, q, omega{', lag' if p.has_lag else ''})")
+    if not np.all(np.isfinite(y)):
+        raise SceneError(f"{scene.name}: the initial state is not finite")
+    return y
 
 
 def _kinetic(ys, node_mass, inertia, n):

@@ -54,7 +54,8 @@ def test_map_rejects_bad_vary_before_compute(capsys):
 
 
 def test_map_tiny(tmp_path, capsys):
-    """A 2-point map equals the single runs of its points (batching changes nothing)."""
+    """A 2-point simulated map equals the single runs of its points (batching changes
+    nothing)."""
     import xarray as xr
 
     from rodmodel import simulate
@@ -63,7 +64,7 @@ def test_map_tiny(tmp_path, capsys):
     sets = ["rod_model.n_elements=16", "run.duration='0.1 s'", "run.stop_when_steady=false"]
     # both scenes in one jax.vmap batch: each member as if run alone
     args = ["map", "light-angle", "--vary", "light.angle=40,60", "--out", str(tmp_path),
-            "--quiet", "--batch-size", "2"]
+            "--quiet", "--method", "simulate", "--batch-size", "2"]
     for s in sets:
         args += ["--set", s]
     assert main(args) == 0
@@ -93,6 +94,8 @@ def test_validate_writes_the_report(capsys, tmp_path):
     cases = json.loads((out / "report.json").read_text())
     rows = cases[0]["rows"]
     assert [r["light.angle"] for r in rows] == [45.0, 60.0]
-    assert all(r["rod_steady_velocity"] > 0 for r in rows)  # toward the light
-    assert all(r["rod_status"] in ("completed", "steady", "failed") for r in rows)
+    assert all(r["rod_steady_velocity"] > 0 for r in rows)
+    # toward the light (from +y, the ground's e_y)
+    assert all(abs(r["rod_rolling_direction_deg"] - 90.0) < 1.0 for r in rows)
+    assert all(r["rod_status"] == "steady-state" for r in rows)
     assert (out / "fig11.png").stat().st_size > 0

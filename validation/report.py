@@ -91,6 +91,9 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             "rod_numerical_error": relative_difference(v, vf),
             "rod_radius_of_curvature": float(base["radius_of_curvature"][i]),
             "rod_status": str(base["status"].values[i]),
+            # the ground-frame angle of the rolling direction (90: along e_y)
+            "rod_rolling_direction_deg": math.degrees(
+                float(base["rolling_direction_angle"][i])),
             "fem3d_steady_velocity": v3,
             "rod_vs_fem3d": relative_difference(v, v3),
         })

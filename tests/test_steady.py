@@ -1,0 +1,96 @@
+"""Steady rolling as a relative equilibrium (rodmodel.steady), held against the time
+integration of the same model: the solved state against a run's steady state, the
+predicted growth rate against a perturbed run, and the steady map that continues it.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from rodmodel.scene import SceneError, builtin_scene, scene_from_dict, scene_to_dict
+from rodmodel.simulation import simulate
+from rodmodel.steady import solve_steady
+
+
+def test_steady_climb_is_the_runs_steady_state():
+    """Climbing the 5 deg incline: continuation from rest (stimulus, then tilt) lands on
+    the state a run reaches. The run stops once two 0.5 s windows agree to 1%; its
+    transient then decays at >= 9.5/s (the solve's slowest excitable mode), so the run's
+    figures are converged well inside 0.1%. Measured: 1.26874 against 1.26883 mm/s."""
+    scene = builtin_scene("phototropic-incline")
+    run = simulate(scene)
+    sol = solve_steady(scene)
+    assert run.status == "steady"
+    # the axial drift (odd under the mirror, 6.8/s) is what a 5 s run only just seeds
+    assert sol.status == "drifting" and 5.0 < sol.odd_growth_rate < 9.0
+    assert sol.growth_rate < 0
+    m = run.measures
+    assert sol.measures["steady_velocity"] == pytest.approx(m["steady_velocity"], rel=1e-3)
+    assert sol.measures["spin_rate"] == pytest.approx(m["spin_rate"], rel=1e-3)
+    assert sol.measures["radius_of_curvature"] == pytest.approx(m["radius_of_curvature"],
+                                                                rel=1e-3)
+    # uphill (+y on the incline), as the run
+    assert sol.measures["steady_velocity_vector"][1] > 0 and m["steady_velocity_vector"][1] > 0
+
+
+def _light_from_above():
+    d = scene_to_dict(builtin_scene("light-angle"), units=False)
+    d["stimulus"][0]["elevation"] = math.pi / 2
+    # on from the start, so the state is steady (two points: the catalogue's layout,
+    # which shares the compiled solver with the incline test)
+    d["stimulus"][0]["schedule"] = [[0.0, 1.0], [0.05, 1.0]]
+    d["run"].update(duration=0.15, output_interval=0.005, stop_when_steady=False)
+    return scene_from_dict(d)
+
+
+def test_unstable_state_grows_at_the_predicted_rate():
+    """Light from straight above: the symmetric arch is a relative equilibrium at rest,
+    unstable (the strict xfail in test_catalogue). The largest eigenvalue of the
+    co-moving linearisation (61.79/s) is the rate at which a run started from that state
+    with a 0.1 um/s sideways nudge grows (fit over 0.05-0.15 s: 61.76/s)."""
+    scene = _light_from_above()
+    sol = solve_steady(scene)
+    assert sol.status == "unstable"
+    assert sol.measures["steady_velocity"] < 1e-12
+    y = sol.state.copy()
+    y[:, 4] += 1e-7  # m/s along the ground's e_y, the rolling direction
+    run = simulate(scene, initial=y)
+    vy = run.v[:, :, 1].mean(axis=1)
+    late = run.t >= 0.05
+    measured = np.polyfit(run.t[late], np.log(np.abs(vy[late])), 1)[0]
+    assert 1e-4 < abs(vy[-1]) < 1e-2  # grew, and stayed linear-ish
+    assert measured == pytest.approx(sol.growth_rate, rel=0.01)
+
+
+def test_steady_map_continues_the_solution(tmp_path):
+    """A 3-point steady map (the default method): every point solved by continuation
+    from its neighbour equals the same point solved from rest (to 1e-6), is stable, and
+    the velocity rises with the light's elevation (Fig. 11)."""
+    import xarray as xr
+
+    from rodmodel.cli import main
+    from rodmodel.scene import with_updates
+
+    assert main(["map", "light-angle", "--vary", "light.angle=50:60:3", "--out",
+                 str(tmp_path), "--quiet"]) == 0
+    ds = xr.open_dataset(tmp_path / "map.nc")
+    assert list(ds["method"].values) == ["steady"] * 3
+    assert list(ds["status"].values) == ["steady-state"] * 3
+    v = ds["steady_velocity"].values
+    assert np.all(np.diff(v) > 0)
+    assert np.all(np.isnan(ds["mean_velocity"].values))  # transient: not solved for
+    alone = solve_steady(with_updates(builtin_scene("light-angle"), {"light.angle": "55 deg"}))
+    assert v[1] == pytest.approx(alone.measures["steady_velocity"], rel=1e-6)
+
+
+def test_bad_input_is_refused():
+    from rodmodel.scene import with_updates
+
+    scene = builtin_scene("light-angle")
+    with pytest.raises(SceneError, match="ground.enabled"):
+        solve_steady(with_updates(scene, {"ground.enabled": False}))
+    with pytest.raises(SceneError, match="initial state of shape"):
+        simulate(scene, initial=np.zeros((5, 13)))
+    with pytest.raises(SceneError, match="guess must be"):
+        solve_steady(scene, guess=np.zeros(3))
