@@ -164,6 +164,8 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
     P = jax.tree.map(lambda *a: jnp.stack(a), *params)
     if initial is None:
         Y = jnp.stack([rod.initial_state(s, p) for s, p in zip(scenes, params)])
+    elif len(initial) != B:
+        raise SceneError(f"simulate_batch: {len(initial)} initial states for {B} scenes")
     else:
         Y = jnp.stack([rod.to_scaled(jnp.asarray(_start_state(y, s, p)), p)
                        for y, s, p in zip(initial, scenes, params)])
