@@ -254,9 +254,7 @@ class _Problem:
 
         x, q, lag, vg, om = self.unpack(z)
         ex = frame[0]
-        c = jnp.mean(x @ ex)
-        xr = x[::-1]
-        xm = xr - 2.0 * ((xr @ ex) - c)[:, None] * ex[None, :]
+        xm = mirror_nodes(x, ex, centre=jnp.mean(x @ ex))
         q_ex = jnp.concatenate([jnp.zeros(1), ex])
         qm = rot.multiply(rot.multiply(jnp.broadcast_to(q_ex, q.shape), q[::-1]),
                           jnp.broadcast_to(jnp.array([0.0, 0.0, 0.0, 1.0]), q.shape))
@@ -456,8 +454,7 @@ def _stability(prob: _Problem, z, p, frame, t_s, mirror: bool, moot: float = mat
     full = np.zeros(((N + 1) * Wd, len(lam)), complex)
     full[idx] = vec
     dx = full.reshape(N + 1, Wd, -1)[:, X]  # (N+1, 3, modes) node displacements
-    ex = np.asarray(frame[0])
-    mirrored = dx[::-1] - 2.0 * ex[None, :, None] * np.einsum("i,nim->nm", ex, dx[::-1])[:, None]
+    mirrored = mirror_nodes(dx, np.asarray(frame[0]))
     norm = np.sum(np.abs(dx)**2, axis=(0, 1))
     parity = np.real(np.sum(np.conj(dx) * mirrored, axis=(0, 1))) / np.maximum(norm, 1e-300)
     # odd: a clear antisymmetric node part (a mode without one counts as excitable)
@@ -467,12 +464,20 @@ def _stability(prob: _Problem, z, p, frame, t_s, mirror: bool, moot: float = mat
     return grow(excitable), grow(moving & odd)
 
 
+def mirror_nodes(x, ex, centre=0.0):
+    """Node vectors x (N+1, 3, ...) reflected in the plane normal to ex through
+    `centre` (along ex), the rod reversed: node i takes node N-i's mirror image. Works
+    on numpy and JAX arrays (positions, or perturbations with trailing mode axes)."""
+    xr = x[::-1]
+    along = (ex[None, :, None] * xr.reshape(xr.shape[0], 3, -1)).sum(axis=1)  # (N+1, m)
+    shift = (2.0 * (along - centre))[:, None, :] * ex[None, :, None]
+    return (xr.reshape(xr.shape[0], 3, -1) - shift).reshape(xr.shape)
+
+
 def _mirror_defect(x, frame) -> float:
     """Largest distance (m) between the nodes x (N+1, 3) and their mirror image (x -> -x
     along the ground's e_x, the rod reversed), up to a shift along e_x."""
-    ex = np.asarray(frame[0])
-    mirrored = x[::-1] - 2.0 * np.outer(x[::-1] @ ex, ex)
-    d = mirrored - x
+    d = mirror_nodes(x, np.asarray(frame[0])) - x
     return float(np.max(np.linalg.norm(d - d.mean(axis=0), axis=1)))
 
 
