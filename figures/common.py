@@ -14,6 +14,15 @@ QUICK = {"rod_model.n_elements": 8, "run.duration": "0.1 s", "run.stop_when_stea
          "run.output_interval": "0.02 s"}
 
 
+def map_method(quick: bool) -> str:
+    """The rod-model map method: steady rolling solved directly, except at the quick
+    settings, which simulate. Why: a quick scene stops at 0.1 s, before a heat scene's
+    push, so the steady method would fall back to a run per point (the push selects
+    the branch), and compile the Newton and stability problems besides (fig09: 73 s
+    against ~25 s); quick plots are shapes only."""
+    return "simulate" if quick else "steady"
+
+
 def scene(name: str, quick: bool, **updates):
     s = builtin_scene(name)
     return with_updates(s, {**(QUICK if quick else {}), **updates})
@@ -45,7 +54,7 @@ def velocity_curve(name: str, scene_name: str, vary: str, xlabel: str, out: Path
 
     s = scene(scene_name, quick, **(extra or {}))
     axis = parse_vary(s, vary)
-    ds = run_map(s, [axis])
+    ds = run_map(s, [axis], method=map_method(quick))
     x = np.asarray(ds[axis.key]) if x_of is None else x_of(ds)
     v = np.asarray(ds["steady_velocity"]) * 1e3
     plt = _plt()
@@ -81,7 +90,7 @@ def curvature_curves(name: str, scene_name: str, diameters_mm, amplitudes, out: 
     for D in diameters_mm:
         s = scene(scene_name, quick, **{"rod.diameter": f"{D} mm"})
         axis = parse_vary(s, "heat.amplitude=" + ",".join(str(a) for a in amplitudes))
-        ds = run_map(s, [axis])
+        ds = run_map(s, [axis], method=map_method(quick))
         rc = np.asarray(ds["radius_of_curvature"]) * 1e3
         v = np.asarray(ds["steady_velocity"]) * 1e3
         ax.plot(rc, v, "o-", label=f"D = {D} mm")

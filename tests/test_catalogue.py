@@ -9,7 +9,11 @@ import pytest
 from rodmodel import simulate
 from rodmodel.scene import builtin_scene, with_updates
 
+# the light scenes all run 1.2 s: equal durations share one compiled solver (the
+# chunk length follows the duration), and 1.2 s is long enough for the 90 deg
+# instability to show from round-off (it self-starts at ~0.65 s)
 FAST = {"rod_model.n_elements": 16, "run.stop_when_steady": False}
+LIGHT_RUN = {"run.duration": "1.2 s"}
 
 
 def run(name, **updates):
@@ -18,7 +22,7 @@ def run(name, **updates):
 
 @pytest.fixture(scope="module")
 def light60():
-    return run("light-angle", **{"run.duration": "0.8 s"})
+    return run("light-angle", **LIGHT_RUN)
 
 
 def test_rolls_toward_the_light(light60):
@@ -38,20 +42,19 @@ def test_rolls_toward_the_light(light60):
     "(test_compare.test_light_from_above_is_unstable_in_both_models, slow): a 0.5 mm/s "
     "push grows to ~25 mm/s within 0.2 s in both models."))
 def test_light_from_above_does_not_self_start(light60):
-    # 2 s: long enough for the instability to show from round-off
-    r90 = run("light-angle", **{"run.duration": "2 s", "light.angle": "90 deg"})
+    r90 = run("light-angle", **LIGHT_RUN, **{"light.angle": "90 deg"})
     assert abs(r90.measures["steady_velocity"]) < 0.01 * light60.measures["steady_velocity"]
 
 
 def test_climbs_the_slope():
-    r = run("phototropic-incline", **{"run.duration": "0.8 s"})
+    r = run("phototropic-incline", **LIGHT_RUN)
     d = r.measures["displacement"]
     assert d[1] > 0 and r.measures["steady_velocity"] > 0  # +y is uphill
 
 
 def test_partial_light_steers():
-    full = run("phototropic-flat", **{"run.duration": "0.8 s"})
-    part = run("steering", **{"run.duration": "0.8 s"})
+    full = run("phototropic-flat", **LIGHT_RUN)
+    part = run("steering", **LIGHT_RUN)
     assert abs(full.measures["heading_change"]) < math.radians(0.5)
     # the lit 2/3 (from the -x end) rolls, the dark third lags: it turns clockwise seen
     # from above (negative heading change), as in the paper's Fig. 6

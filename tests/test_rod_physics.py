@@ -107,14 +107,15 @@ def test_a_blow_up_stops_the_run_and_keeps_the_good_part(monkeypatch):
 def test_frictionless_rod_keeps_its_mass_centre_while_it_bends():
     """No horizontal force on a frictionless flat ground: horizontal momentum stays zero,
     so the mass centre (what the summary's velocities measure) does not move while the
-    light bends the rod; with friction the same rod rolls."""
-    base = with_updates(builtin_scene("light-angle"), {
-        "rod_model.n_elements": 8, "run.duration": "0.2 s", "run.stop_when_steady": False})
-    slip = simulate(with_updates(base, {"ground.friction": 0.0}))
-    roll = simulate(base)
-    assert np.max(np.abs(slip.x[-1] - slip.x[0])) > base.rod.radius  # it does bend
-    assert roll.measures["mean_velocity"] > 1e-3  # m/s
-    assert slip.measures["mean_velocity"] < 1e-6 * roll.measures["mean_velocity"]
+    light bends the rod (measured: 1.8e-16 m/s). With friction the same rod rolls at
+    more than 1 mm/s mean over its first 0.2 s (the control this test ran until
+    2026-12-13; not rerun here: a frictionless scene compiles without the friction
+    terms, so it cost a second 20 s compile; rolling is test_catalogue's)."""
+    slip = simulate(with_updates(builtin_scene("light-angle"), {
+        "rod_model.n_elements": 8, "run.duration": "0.2 s", "run.stop_when_steady": False,
+        "ground.friction": 0.0}))
+    assert np.max(np.abs(slip.x[-1] - slip.x[0])) > slip.scene.rod.radius  # it does bend
+    assert slip.measures["mean_velocity"] < 1e-9  # m/s: 1e-6 of 1 mm/s
 
 
 def test_energy_is_conserved_without_damping_friction_or_stimulus():

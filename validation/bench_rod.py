@@ -2,10 +2,13 @@
 
     python -m validation.bench_rod [--repeats 3] [--duration 0.5] [--elements 20 50]
         [--integrators ros34pw2 kvaerno3] [--newton newton chord]
+    python -m validation.bench_rod --steady [--repeats 3] [--elements 20 32]
 
 Runs the light-angle scene (60 deg) at the paper's mass-scaled density (1.1e6 kg/m^3)
 and at the real density (1.1e3 kg/m^3). Each case compiles once (reported), then is run
 `repeats` times; the median wall time is reported. Timings are of this machine only.
+--steady times `rodmodel.steady.solve_steady` instead (from rest, stability included)
+and gives its velocity's error against REFERENCE_MM_S.
 """
 
 from __future__ import annotations
@@ -36,6 +39,40 @@ def bench(scene, repeats: int) -> dict:
             "status": first.status}
 
 
+# light-angle at 60 deg: the Richardson limit of 32/64/128 elements at rtol = atol = 1e-6
+# (README, element convergence table), the refined run the steady velocity is held to
+REFERENCE_MM_S = 1.34468
+
+
+def bench_steady(scene, repeats: int) -> dict:
+    from rodmodel.steady import solve_steady
+
+    t0 = time.perf_counter()
+    solve_steady(scene)
+    first = time.perf_counter() - t0
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        sol = solve_steady(scene)
+        walls.append(time.perf_counter() - t0)
+    wall = statistics.median(walls)
+    v = 1e3 * sol.measures["steady_velocity"]
+    return {"compile_s": first - wall, "wall_s": wall, "iterations": sol.iterations,
+            "steady_velocity_mm_s": v, "error": v / REFERENCE_MM_S - 1, "status": sol.status}
+
+
+def main_steady(args) -> None:
+    base = builtin_scene("light-angle")
+    print("| elements | compile s | wall s (median) | Newton iterations | steady v mm/s | "
+          f"error vs {REFERENCE_MM_S} | status |")
+    print("|---|---|---|---|---|---|---|")
+    for n in args.elements:
+        b = bench_steady(with_updates(base, {"rod_model.n_elements": n}), args.repeats)
+        print(f"| {n} | {b['compile_s']:.1f} | {b['wall_s']:.2f} | {b['iterations']} | "
+              f"{b['steady_velocity_mm_s']:.5f} | {100 * b['error']:+.2f}% | {b['status']} |",
+              flush=True)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -45,7 +82,11 @@ def main(argv=None) -> None:
     ap.add_argument("--integrators", nargs="+", default=["ros34pw2", "kvaerno3"])
     ap.add_argument("--newton", nargs="+", default=["newton"],
                     help="root finders of the implicit stages (chord, newton, verychord)")
+    ap.add_argument("--steady", action="store_true",
+                    help="time the steady-rolling solve (rodmodel.steady) instead of runs")
     args = ap.parse_args(argv)
+    if args.steady:
+        return main_steady(args)
     base = builtin_scene("light-angle")
     print("| elements | density kg/m^3 | integrator | root finder | compile s | "
           "wall s (median) | sim s / wall s | steps (rejected) | steady v mm/s |")
