@@ -21,20 +21,26 @@ from rodmodel.scene import builtin_scene, with_updates
 from rodmodel.simulation import simulate
 
 
-def bench(scene, repeats: int) -> dict:
+def timed(fn, repeats: int):
+    """Call fn once (compiling) and then `repeats` times: (first result, last result,
+    compile time = first wall - median, median wall)."""
     t0 = time.perf_counter()
-    first = simulate(scene)
+    first = fn()
     first_wall = time.perf_counter() - t0
-    walls, steps = [], []
+    walls = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        r = simulate(scene)
+        last = fn()
         walls.append(time.perf_counter() - t0)
-        steps.append(r.steps)
     wall = statistics.median(walls)
+    return first, last, first_wall - wall, wall
+
+
+def bench(scene, repeats: int) -> dict:
+    first, r, compile_s, wall = timed(lambda: simulate(scene), repeats)
     sim = float(r.t[-1] - r.t[0])
-    return {"compile_s": first_wall - wall, "wall_s": wall, "simulated_s": sim,
-            "throughput": sim / wall, "steps": steps[-1], "rejected": r.rejected_steps,
+    return {"compile_s": compile_s, "wall_s": wall, "simulated_s": sim,
+            "throughput": sim / wall, "steps": r.steps, "rejected": r.rejected_steps,
             "steady_velocity_mm_s": 1e3 * r.measures["steady_velocity"],
             "status": first.status}
 
@@ -47,17 +53,9 @@ REFERENCE_MM_S = 1.34468
 def bench_steady(scene, repeats: int) -> dict:
     from rodmodel.steady import solve_steady
 
-    t0 = time.perf_counter()
-    solve_steady(scene)
-    first = time.perf_counter() - t0
-    walls = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        sol = solve_steady(scene)
-        walls.append(time.perf_counter() - t0)
-    wall = statistics.median(walls)
+    _, sol, compile_s, wall = timed(lambda: solve_steady(scene), repeats)
     v = 1e3 * sol.measures["steady_velocity"]
-    return {"compile_s": first - wall, "wall_s": wall, "iterations": sol.iterations,
+    return {"compile_s": compile_s, "wall_s": wall, "iterations": sol.iterations,
             "steady_velocity_mm_s": v, "error": v / REFERENCE_MM_S - 1, "status": sol.status}
 
 
