@@ -13,11 +13,18 @@
   on over 5 ms, beta = 10 ms) creeping into its bend in both models, at
   alpha_t0 = -0.01 and -0.19: curvature of the middle half at 4-30 ms, 3D over
   rod (the finite-strain Kelvin-Voigt check of the README, ~2 min);
-* ``convergence [--scene NAME] [--meshes coarse,medium,fine] [--out DIR]``:
-  the scene to steady on each mesh (one run directory per mesh under DIR,
-  checkpointed: run it again to resume an interrupted level), then the table of
-  steady velocities with the observed order and the Richardson-extrapolated
-  value (``DIR/convergence.md``, ``.json``).  Hours per level beyond coarse.
+* ``convergence [--scene NAME] [--meshes coarse,medium,fine] [--out DIR]
+  [--from-rest] [--steady-tolerance TOL]``: the scene to steady on each mesh
+  (one run directory per mesh under DIR, checkpointed: run it again to resume an
+  interrupted level), then the table of steady velocities, with the speeds over
+  the last four half-windows (is it settled?), the observed order and the
+  Richardson-extrapolated value (``DIR/convergence.md``, ``.json``).  Each
+  level after the first starts from the previous level's last state (mesh
+  sequencing, ``simulate(start_from=...)``) and runs until steady by the scene's
+  criterion (or ``--steady-tolerance``), at least two steady windows;
+  ``--from-rest`` starts every level from rest (hours per level beyond coarse:
+  the light-angle rod curls up over its first ~2 s).  The table says how each
+  level started.
 """
 from __future__ import annotations
 
@@ -180,34 +187,53 @@ def free_rod_creep(amplitudes=(-0.01, -0.19), times=(0.004, 0.008, 0.012, 0.02, 
 
 
 def convergence(scene_name: str = "light-angle", meshes=("coarse", "medium", "fine"),
-                out: str = "runs/convergence") -> dict:
-    """Steady velocity of ``scene_name`` on each mesh preset (module doc)."""
+                out: str = "runs/convergence", sequence: bool = True,
+                steady_tolerance: float | None = None) -> dict:
+    """Steady velocity of ``scene_name`` on each mesh (preset or AROUNDxRINGSxLAYERS;
+    module doc); ``sequence``: start each level from the previous one's last state;
+    ``steady_tolerance``: overrides the scene's ``run.steady_tolerance``."""
     import json
     from pathlib import Path
 
-    from rodmodel.measures import richardson
+    from rodmodel.measures import richardson, window_speeds
     from rodmodel.output import jsonable
-    from rodmodel.scene import load_scene
+    from rodmodel.scene import load_scene, with_updates
 
-    from .mesh import PRESETS, resolve_mesh
+    from .mesh import resolve_mesh
     from .simulate import Fem3dError, simulate
 
     scene = load_scene(scene_name)
+    if steady_tolerance is not None:
+        scene = with_updates(scene, {"run.steady_tolerance": steady_tolerance})
     root = Path(out) / scene.name
     rows = []
+    previous = None
     for mesh in meshes:
         res_mesh = resolve_mesh(mesh, scene.rod.length, scene.rod.radius)
-        print(f"{scene.name} on {mesh} ({res_mesh.n_elements} hex) -> {root / mesh}", flush=True)
+        run_dir = root / mesh
+        print(f"{scene.name} on {mesh} ({res_mesh.n_elements} hex) -> {run_dir}", flush=True)
+        level, start = scene, None
+        if sequence and previous is not None and (previous / "checkpoint.npz").exists():
+            start = previous
+            t0 = float(np.load(previous / "checkpoint.npz")["t"])
+            # the duration counts from t = 0: give the level the scene's own span again
+            level = with_updates(scene, {"run.duration": t0 + scene.run.duration})
         try:
-            res = simulate(scene, mesh=mesh, progress=True, out=root / mesh, resume=True)
+            res = simulate(level, mesh=mesh, progress=True, out=run_dir, resume=True,
+                           start_from=start)
         except Fem3dError as err:
             res = err.result
+        previous = run_dir
         s = res.summary()
-        rows.append(dict(mesh=mesh, n_around=PRESETS[mesh][0], n_elements=s["n_elements"],
+        origin = s.get("started_from")
+        rows.append(dict(mesh=mesh, n_around=res_mesh.n_around, n_elements=s["n_elements"],
                          n_dofs=s["n_dofs"], status=s["status"],
-                         simulated_s=s["simulated_time"],
+                         started=(f"{Path(origin['run']).name} at {origin['t']:.3g} s"
+                                  if origin else "rest"),
+                         simulated_s=s["simulated_time"], end_s=float(res.t[-1]),
                          steady_velocity=s.get("steady_velocity", math.nan),
                          mean_velocity=s.get("mean_velocity", math.nan),
+                         last_windows=window_speeds(res.t, res.x, scene),
                          run_time_s=s["run_time_s"]))
     table = dict(scene=scene.name, rows=rows)
     done = [r for r in rows if r["status"] == "steady"]
@@ -218,12 +244,15 @@ def convergence(scene_name: str = "light-angle", meshes=("coarse", "medium", "fi
     root.mkdir(parents=True, exist_ok=True)
     (root / "convergence.json").write_text(json.dumps(jsonable(table), indent=2))
     lines = [f"# {scene.name}: steady velocity against the 3D mesh", "",
-             "| mesh | hex | dofs | status | simulated (s) | steady (mm/s) | mean (mm/s) "
+             "| mesh | hex | dofs | started from | status | simulated (s) | until (s) "
+             "| steady (mm/s) | last four half-windows (mm/s) | mean (mm/s) "
              "| wall, this call (s) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['mesh']} | {r['n_elements']} | {r['n_dofs']} | {r['status']} | "
-                     f"{r['simulated_s']:.3g} | {r['steady_velocity'] * 1e3:.4g} | "
+        halves = " / ".join(f"{v * 1e3:.4g}" for v in r["last_windows"])
+        lines.append(f"| {r['mesh']} | {r['n_elements']} | {r['n_dofs']} | {r['started']} | "
+                     f"{r['status']} | {r['simulated_s']:.3g} | {r['end_s']:.3g} | "
+                     f"{r['steady_velocity'] * 1e3:.4g} | {halves} | "
                      f"{r['mean_velocity'] * 1e3:.4g} | {r['run_time_s']:.0f} |")
     if "observed_order" in table:
         p, v0 = table["observed_order"], table["extrapolated_steady_velocity"]
@@ -247,9 +276,15 @@ if __name__ == "__main__":
     ap.add_argument("--mesh", default="medium", help="mesh preset for one-turn")
     ap.add_argument("--scene", default="light-angle", help="scene for one-turn, convergence")
     ap.add_argument("--meshes", default="coarse,medium,fine",
-                    help="comma-separated mesh presets for convergence (three for the "
-                         "extrapolation)")
+                    help="comma-separated meshes for convergence, presets or "
+                         "AROUNDxRINGSxLAYERS (three for the extrapolation)")
     ap.add_argument("--out", default="runs/convergence", help="run folder for convergence")
+    ap.add_argument("--steady-tolerance", type=float, default=None,
+                    help="convergence: run.steady_tolerance for every level (default: the "
+                         "scene's)")
+    ap.add_argument("--from-rest", action="store_true",
+                    help="convergence: start every level from rest, not from the previous "
+                         "level's last state")
     args = ap.parse_args()
     for what in args.what:
         if what == "timing":
@@ -262,8 +297,11 @@ if __name__ == "__main__":
             free_rod_creep()
         else:
             meshes = [m.strip() for m in args.meshes.split(",") if m.strip()]
-            from .mesh import PRESETS
-            bad = [m for m in meshes if m not in PRESETS]
-            if bad:
-                ap.error(f"--meshes: unknown preset(s) {bad}; use {sorted(PRESETS)}")
-            convergence(args.scene, meshes, args.out)
+            from .mesh import resolve_mesh
+            for m in meshes:
+                try:
+                    resolve_mesh(m, 1.0, 1.0)
+                except ValueError as err:
+                    ap.error(f"--meshes: {err}")
+            convergence(args.scene, meshes, args.out, sequence=not args.from_rest,
+                        steady_tolerance=args.steady_tolerance)

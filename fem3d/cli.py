@@ -1,4 +1,5 @@
-"""``stimroll fem NAME|FILE [--mesh PRESET] [--out DIR] [--resume] [--set ...]``:
+"""``stimroll fem NAME|FILE [--mesh PRESET] [--out DIR] [--resume] [--start-from RUN_DIR]
+[--set ...]``:
 run a scene with the 3D reference model (routed here by :mod:`rodmodel.cli`)."""
 from __future__ import annotations
 
@@ -34,7 +35,11 @@ def run(args) -> int:
     out = Path(getattr(args, "out", None) or Path("runs") / f"{scene.name}-fem3d")
     try:
         result = simulate(scene, progress=not getattr(args, "quiet", False), out=out,
-                          resume=bool(getattr(args, "resume", False)))
+                          resume=bool(getattr(args, "resume", False)),
+                          start_from=getattr(args, "start_from", None))
+    except SceneError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     except Fem3dError as err:
         print(f"error: {err}\n(the states up to the last good one are in {out})",
               file=sys.stderr)

@@ -530,23 +530,52 @@ class DynamicModel:
         vm = np.sqrt(1.5 * np.sum(dev * dev, axis=(-2, -1)))
         return np.einsum("eq,eq->e", self.geometry_np.wdet, vm) / self.geometry_np.wdet.sum(axis=1)
 
-    def initial_state(self, t0: float = 0.0, u0=None, v0=None) -> DynState:
-        """State at rest (or with u0, v0) at t0, with the acceleration from
-        M a0 = -G0 (all forces at t0)."""
+    def initial_state(self, t0: float = 0.0, u0=None, v0=None, eps0=None,
+                      a0=None) -> DynState:
+        """State at rest (or with u0, v0 (ndof,) and, with a response time, the
+        lagged eigenstrain eps0 (ne, nq)) at t0, with the acceleration from
+        M a0 = -G0 (all forces at t0); or, given a0 (ndof,), the state taken to be
+        in dynamic balance with it (G0 = -M a0).
+
+        The second is for a rolling start (:func:`fem3d.simulate.transfer_state`):
+        there the incompatible modes are rate-dominated (omega beta ~ 0.7 on the
+        light-angle rod), their amplitudes follow from their history, not from
+        the state, and the modes solved here for elastic equilibrium give forces
+        tens of times the rod's weight (10^5-10^6 m/s^2 from M a0 = -G0, which no
+        step survives); the first steps' Newton iterations relax them instead."""
         u = np.zeros(self.ndof) if u0 is None else np.asarray(u0, float)
         v = np.zeros(self.ndof) if v0 is None else np.asarray(v0, float)
         modes = kn.zero_state(self.ne, self.ndof)
         field = self.eigenstrain_field(u, t0)
-        eps = field if self.response_time <= 0 else np.zeros_like(field)
+        if self.response_time <= 0:
+            eps = field
+        else:
+            eps = np.zeros_like(field) if eps0 is None else np.asarray(eps0, float)
         qn = np.zeros((self.ne, kn.N_Q, 3))
         wv = np.concatenate([v[self.edofs_np].reshape(self.ne, 8, 3),
                              np.zeros((self.ne, 3, 3))], axis=1)
-        # mode rates are unknown at rest-like starts; solve modes at u with c = 0
-        # (each one-pass assembly is one element Newton step on the modes)
+        # the mode rates are unknown: solve the modes at u for elastic equilibrium
+        # (c = 0, no viscous stress; each one-pass assembly is one element Newton
+        # step on the modes). With the nodes' viscous stress in the mode equations
+        # but not the modes' rates, a rolling start (transfer_state) asks the modes
+        # to balance a viscous stress as large as the elastic one: that diverged.
+        rest = np.zeros_like(wv)
         for _ in range(20):
-            R, _, modes, _ = self.assemble(u, modes, eps, qn, wv, 0.0)
+            R, _, modes, _ = self.assemble(u, modes, eps, qn, rest, 0.0)
             if float(jnp.max(jnp.abs(modes.d))) <= 1e-12 * self.radius:
                 break
+        # their rates follow the nodes' (d alpha/dt = S du_e/dt, S = d alpha / d u_e):
+        # without them the viscous stress sees the nodal field's parasitic shear
+        # rate, which the modes exist to cancel (a coarse run's rolling carried onto
+        # the medium mesh started with forces 50x its weight)
+        mode_v = np.einsum("eij,ej->ei", np.asarray(modes.S),
+                           v[self.edofs_np].reshape(self.ne, -1))
+        if np.any(v):  # the forces with the viscous stress of those rates
+            wv[:, 8:] = mode_v.reshape(self.ne, 3, 3)
+            R = self.assemble(u, modes, eps, qn, wv, 0.0)[0]
+        if not (np.all(np.isfinite(R)) and bool(jnp.all(jnp.isfinite(modes.alpha)))):
+            raise ConvergenceError(f"the incompatible modes of the start state at t = "
+                                   f"{t0:.6g} s did not converge", t0, 0.0, math.inf)
         contact = None
         pressure = None
         Rc = 0.0
@@ -555,10 +584,14 @@ class DynamicModel:
             x = self.positions(u)
             Rc, _, tau, pressure, _ = self.contact.evaluate(x, x, contact, self.law)
             contact = ContactState(tau)
-        G = R + Rc - self.external(t0)
-        a = -_solve_once(self.M, G)
-        z = np.zeros((self.ne, 3 * kn.N_MODES))
-        return DynState(t0, u, v, a, modes, z, z.copy(), eps, contact, G, pressure)
+        if a0 is None:
+            G = R + Rc - self.external(t0)
+            a = -_solve_once(self.M, G)
+        else:
+            a = np.asarray(a0, float)
+            G = -(self.M @ a)
+        return DynState(t0, u, v, a, modes, mode_v, np.zeros_like(mode_v), eps, contact, G,
+                        pressure)
 
 
 def _solve_once(A, b):

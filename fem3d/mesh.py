@@ -40,6 +40,8 @@ __all__ = [
     "lateral_facets",
     "reference_normals",
     "section_element_size",
+    "resolution_string",
+    "interpolation_matrix",
 ]
 
 # corner bits (axial, s, t) of the local vertices, the order of MeshHex.init_tensor
@@ -287,3 +289,65 @@ def reference_normals(mesh: skfem.MeshHex, facets=None) -> np.ndarray:
     n = np.zeros_like(c)
     n[1:] = c[1:] / np.hypot(c[1], c[2])
     return n
+
+
+def resolution_string(res: MeshResolution) -> str:
+    """``"AROUNDxRINGSxLAYERS"``, which :func:`resolve_mesh` reads back."""
+    return f"{res.n_around}x{res.n_radial}x{res.n_along}"
+
+
+def _trilinear_inverse(X_nodes: np.ndarray, x: np.ndarray, iterations: int = 20):
+    """Local coordinates xi (3, n) in [0, 1]^3 (not clipped: a point outside its
+    element gets the trilinear map's extension) with x = sum_i N_i(xi) X_i,
+    by Newton.  X_nodes (n, 8, 3) the elements' vertices, x (3, n) the points."""
+    elem = skfem.ElementHex1()
+    xi = np.full(x.shape, 0.5)
+    for _ in range(iterations):
+        N = np.array([elem.lbasis(xi, i)[0] for i in range(8)])       # (8, n)
+        dN = np.array([elem.lbasis(xi, i)[1] for i in range(8)])      # (8, 3, n)
+        r = x - np.einsum("in,nid->dn", N, X_nodes)
+        J = np.einsum("nid,ijn->ndj", X_nodes, dN)                    # (n, 3, 3)
+        step = np.linalg.solve(J, r.T[:, :, None])[:, :, 0].T
+        xi = xi + step
+        if np.max(np.abs(step)) < 1e-13:
+            break
+    return xi
+
+
+def interpolation_matrix(source: skfem.MeshHex, points: np.ndarray,
+                         candidates: int = 8):
+    """Sparse (n_points, n_source_nodes) matrix of trilinear interpolation from the
+    nodes of the hex mesh ``source`` to ``points`` (3, n_points), both in the same
+    (reference) coordinates, m.
+
+    Each point takes the element it lies in; a point outside the mesh takes the
+    element, among the ``candidates`` nearest by centroid, that it is least outside
+    of, and that element's trilinear map extended (not clipped).  The extension
+    matters for transfers to a finer O-grid, whose boundary nodes lie on the
+    circle between the coarser polygon's vertices, outside its facets: fields
+    affine in the reference coordinates (a rigid motion, a uniform strain) are
+    transferred exactly, inside or out.
+    """
+    import scipy.sparse as sp
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, float)
+    X = source.p.T[source.t.T]                                        # (ne, 8, 3)
+    k = min(candidates, X.shape[0])
+    _, near = cKDTree(X.mean(axis=1)).query(pts.T, k=k)
+    near = near.reshape(pts.shape[1], k)
+    best_e = near[:, 0].copy()
+    best_xi = np.zeros_like(pts)
+    best_out = np.full(pts.shape[1], np.inf)
+    for j in range(k):
+        e = near[:, j]
+        xi = _trilinear_inverse(X[e], pts)
+        outside = np.max(np.maximum(np.maximum(-xi, xi - 1.0), 0.0), axis=0)
+        better = outside < best_out - 1e-12
+        best_e[better], best_xi[:, better], best_out[better] = e[better], xi[:, better], \
+            outside[better]
+    elem = skfem.ElementHex1()
+    N = np.array([elem.lbasis(best_xi, i)[0] for i in range(8)])      # (8, n)
+    rows = np.repeat(np.arange(pts.shape[1]), 8)
+    cols = source.t[:, best_e].T.ravel()
+    return sp.csr_matrix((N.T.ravel(), (rows, cols)), shape=(pts.shape[1], source.nvertices))

@@ -42,7 +42,7 @@ from rodmodel.simulation import SimulationError
 from rodmodel.scene import Scene, SceneError, ground_frame
 
 __all__ = ["Fem3dResult", "Fem3dError", "build_model", "simulate", "check_supported",
-           "settings", "write_run"]
+           "settings", "write_run", "lab_mesh", "transfer_state", "export_state"]
 
 _POWER_KEYS = ("stimulus", "viscous", "contact", "push")
 
@@ -140,26 +140,35 @@ def _rotation_x(a):
     return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
 
 
+def lab_mesh(scene: Scene, mesh):
+    """The reference O-grid (:func:`fem3d.mesh.cylinder_mesh`, axis along x) and
+    the rod's start placement in the lab (the same mesh turned with the incline
+    and lifted to lie on the ground), both ``skfem.MeshHex``."""
+    import skfem
+
+    from .mesh import cylinder_mesh
+
+    ref = cylinder_mesh(scene.rod.length, scene.rod.radius, mesh)
+    n = np.array(ground_frame(scene.ground)[2])
+    p = _rotation_x(scene.ground.incline) @ ref.p + scene.rod.radius * n[:, None]
+    return ref, skfem.MeshHex(p, ref.t, sort_t=False)
+
+
 def build_model(scene: Scene, mesh=None):
     """The :class:`fem3d.dynamics.DynamicModel` of a scene (mesh = preset name,
     MeshResolution, or None for ``scene.fem3d.mesh``) and its settings."""
-    import skfem
-
     from rodmodel.stimulus import point_eigenstrain, source_arrays
 
     from . import kernels as kn
     from .contact import contact_law
     from .dynamics import DynamicModel
-    from .mesh import cylinder_mesh
 
     check_supported(scene)
     st = settings(scene)
     rod, gr = scene.rod, scene.ground
     R = rod.radius
-    ref = cylinder_mesh(rod.length, R, st["mesh"] if mesh is None else mesh)
+    ref, lab = lab_mesh(scene, st["mesh"] if mesh is None else mesh)
     ex, ey, n = (np.array(v) for v in ground_frame(gr))
-    p = _rotation_x(gr.incline) @ ref.p + R * n[:, None]
-    lab = skfem.MeshHex(p, ref.t, sort_t=False)
     mat = kn.material(rod.youngs_modulus, rod.poisson_ratio, rod.stimulus_poisson_ratio,
                       scene.damping.time)
     gravity = np.array([0.0, 0.0, -gr.gravity])
@@ -204,14 +213,115 @@ def _control(scene: Scene, model, st):
                        max_travel=st["max_travel"], error_tolerance=st["step_tolerance"])
 
 
+def _checkpoint_path(source) -> Path:
+    path = Path(source)
+    return path / "checkpoint.npz" if path.is_dir() else path
+
+
+def transfer_state(source, scene: Scene, model):
+    """The state of another 3D run of ``scene``'s rod, on any mesh, carried onto
+    ``model``'s mesh: ``(DynState, info)``.
+
+    ``source`` is that run's directory (or its ``checkpoint.npz``).  Displacement
+    and velocity are interpolated node by node through the reference
+    configuration (:func:`fem3d.mesh.interpolation_matrix`: exact for rigid
+    motions, so a rod that has turned many times arrives turned), and the rod is
+    lifted along the ground normal until it is no deeper in the ground than the
+    source was (a finer polygon bulges out between the coarser one's vertices); a lagged
+    eigenstrain (``rod.response_time`` > 0) is taken from the nearest source
+    element; the acceleration is interpolated too and the start taken to be in
+    dynamic balance with it, while the incompatible modes (solved for elastic
+    equilibrium, their rates following the nodes') and the contact's stick
+    anchors relax over the first steps
+    (:meth:`fem3d.dynamics.DynamicModel.initial_state`).  The time continues from
+    the source's.  Why: a finer mesh started from a coarser mesh's steady state
+    only has to settle the difference (mesh sequencing), not the whole
+    transient from rest, which is hours on the medium mesh.
+    """
+    from scipy.spatial import cKDTree
+
+    from .mesh import interpolation_matrix
+
+    ck = _checkpoint_path(source)
+    if not ck.exists():
+        raise SceneError(f"start_from: no checkpoint at {ck}; give the directory of a 3D "
+                         "run (stimroll fem ... --out DIR) or its checkpoint.npz")
+    d = dict(np.load(ck, allow_pickle=False))
+    if "mesh" in d:
+        src_mesh = str(d["mesh"])
+    else:  # checkpoints before 2026-12-13 name no mesh: the run's summary does
+        summary = ck.parent / "summary.json"
+        if not summary.exists():
+            raise SceneError(f"start_from: {ck} does not say its mesh and there is no "
+                             f"{summary} beside it; rerun the source with this version")
+        src_mesh = str(json.loads(summary.read_text())["mesh"])
+    for key, ours in (("rod_length", scene.rod.length), ("rod_radius", scene.rod.radius)):
+        if key in d and not math.isclose(float(d[key]), ours, rel_tol=1e-9):
+            raise SceneError(f"start_from: the source run's {key} is {float(d[key]):.6g} m, "
+                             f"this scene's {ours:.6g} m; start from a run of the same rod")
+    _, src_lab = lab_mesh(scene, src_mesh)
+    n_src = src_lab.nvertices
+    if d["u"].shape != (3 * n_src,):
+        raise SceneError(f"start_from: {ck} holds {d['u'].size // 3} nodes, its mesh "
+                         f"{src_mesh!r} has {n_src}; the checkpoint and its mesh disagree")
+    P = interpolation_matrix(src_lab, model.mesh.p)
+    u0 = P @ d["u"].reshape(-1, 3)
+    v0 = (P @ d["v"].reshape(-1, 3)).ravel()
+    # A finer polygon's surface nodes between the coarser one's vertices land below
+    # the ground by up to R (1 - cos(pi / n_around)) (0.02 R from 16 around), ten
+    # times the static contact penetration: a violent start (Newton failed).  Lift
+    # the rod, rigidly, so that its lowest node is as deep as the source's.
+    n = np.array(ground_frame(scene.ground)[2])
+    depth_src = -np.min((src_lab.p.T + d["u"].reshape(-1, 3)) @ n)
+    depth_new = -np.min((model.mesh.p.T + u0) @ n)
+    u0 = (u0 + max(depth_new - depth_src, 0.0) * n).ravel()
+    eps0 = None
+    if model.response_time > 0:
+        centre = lambda m: m.p[:, m.t].mean(axis=1).T  # noqa: E731
+        _, near = cKDTree(centre(src_lab)).query(centre(model.mesh))
+        eps_src = d["eps"].astype(float)
+        eps0 = np.repeat(eps_src.mean(axis=1)[near][:, None], eps_src.shape[1], axis=1)
+    t0 = float(d["t"])
+    info = dict(run=str(source), mesh=src_mesh, t=t0)
+    a0 = (P @ d["a"].reshape(-1, 3).astype(float)).ravel()
+    return model.initial_state(t0, u0, v0, eps0=eps0, a0=a0), info
+
+
+#: what :func:`transfer_state` reads from a checkpoint
+_START_KEYS = ("t", "u", "v", "a", "eps", "mesh", "rod_length", "rod_radius")
+
+
+def export_state(source, path) -> Path:
+    """Write the part of a 3D run's last checkpoint that another run can start
+    from (``start_from=path``): time, displacement and velocity (float64),
+    acceleration and eigenstrain (float32: both only seed quantities that relax
+    over the first steps), mesh and rod size; compressed, ~1/25 of the checkpoint
+    (the modes' sensitivities and the records stay behind)."""
+    d = dict(np.load(_checkpoint_path(source), allow_pickle=False))
+    missing = [k for k in _START_KEYS if k not in d]
+    if missing:
+        raise SceneError(f"export_state: {source} lacks {missing}; resume it once with "
+                         "this version so that its checkpoint names its mesh")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, **{k: d[k].astype(np.float32) if k in ("a", "eps") else d[k]
+                                 for k in _START_KEYS})
+    return path
+
+
 def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
-             resume: bool = False) -> Fem3dResult:
+             resume: bool = False, start_from=None) -> Fem3dResult:
     """Run ``scene`` with the 3D model (see the module doc).  ``out``: run
     directory for fields and checkpoints (and, at the end, summary and plots);
-    ``resume``: continue from ``out/checkpoint.npz`` when it exists."""
+    ``resume``: continue from ``out/checkpoint.npz`` when it exists;
+    ``start_from``: instead of from rest, start from the last checkpoint of
+    another 3D run of the same rod on any mesh (:func:`transfer_state`; ignored
+    when resuming).  The summary then names it (``started_from``) and its
+    figures cover the part simulated here."""
     from rodmodel.measures import loading_events, rolling_measures, steady_change
 
     from .dynamics import ConvergenceError, DynState, GeneralizedAlpha, Integrator
+    from .mesh import resolution_string, resolve_mesh
 
     t_wall0 = time.perf_counter()
     model, st = build_model(scene, mesh)
@@ -222,16 +332,21 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
     n_out = int(math.ceil(run.duration / dt_out - 1e-9))
     stops = loading_events(scene)  # the steps land on schedule points and pushes
     out = Path(out) if out is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)  # checkpoints go there, fields or not
     writer = _FieldWriter(model, out / "fields", out / "fields.pvd") if (
         out is not None and st["write_fields"]) else None
     ck = out / "checkpoint.npz" if out is not None else None
 
     rec_t, rec_x, rec_spin, rec_ke, rec_pw = [], [], [], [], []
     k0 = 0
+    started_from = None
     if resume and ck is not None and ck.exists():
         d = dict(np.load(ck, allow_pickle=False))
         state = DynState.from_arrays(d, model.ne)
         k0 = int(d["k"])
+        if "started_from" in d:
+            started_from = json.loads(str(d["started_from"])) or None
         ctrl.dt = float(d["dt"])
         rec_t, rec_x = list(d["rec_t"]), list(d["rec_x"])
         rec_spin, rec_ke = list(d["rec_spin"]), list(d["rec_ke"])
@@ -240,8 +355,22 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
             np.full(len(_POWER_KEYS), np.nan)] * len(rec_t)
         if writer is not None:
             writer.entries = [tuple(e) for e in json.loads(str(d["pvd"]))]
+    elif start_from is not None:
+        state, started_from = transfer_state(start_from, scene, model)
+        k0 = int(round(state.t / dt_out))
+        if k0 >= n_out:
+            raise SceneError(f"run.duration: the run starts at t = {state.t:.4g} s (from "
+                             f"{started_from['run']}) and its duration is "
+                             f"{run.duration:.4g} s; set a longer run.duration")
     else:
         state = model.initial_state(0.0)
+    mesh_spec = st["mesh"] if mesh is None else mesh
+    resolution = resolution_string(resolve_mesh(mesh_spec, scene.rod.length, scene.rod.radius))
+    mesh_name = mesh_spec if isinstance(mesh_spec, str) else resolution
+    # what another run needs to start from this one's checkpoints (transfer_state)
+    identity = dict(mesh=resolution,
+                    rod_length=scene.rod.length, rod_radius=scene.rod.radius,
+                    started_from=json.dumps(started_from))
     e_ref = energy_scale(scene, model.mass)
     compile_time = time.perf_counter() - t_wall0
 
@@ -285,7 +414,8 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
         if bar is not None:
             bar.update(state.t - bar.n)
         if ck is not None and ((k + 1) % int(st["checkpoint_every"]) == 0):
-            _checkpoint(ck, state, k + 1, ctrl.dt, rec_t, rec_x, rec_spin, rec_ke, rec_pw, writer)
+            _checkpoint(ck, state, k + 1, ctrl.dt, rec_t, rec_x, rec_spin, rec_ke, rec_pw, writer,
+                        identity)
         if run.stop_when_steady and len(rec_t) > 3:
             if steady_change(np.array(rec_t), np.array(rec_x), scene) < run.steady_tolerance:
                 status, message = "steady", f"velocity steady at t = {state.t:.4g} s"
@@ -294,7 +424,7 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
         bar.close()
     if ck is not None and status != "failed":
         _checkpoint(ck, state, len(rec_t) - 1, ctrl.dt, rec_t, rec_x, rec_spin, rec_ke, rec_pw,
-                    writer)
+                    writer, identity)
     integ.fact.release()
     stats = integ.stats
     res = Fem3dResult(
@@ -302,7 +432,8 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
         kinetic=np.array(rec_ke),
         power_records={k: np.array(rec_pw)[:, i] for i, k in enumerate(_POWER_KEYS)},
         mesh_info=dict(n_elements=int(model.ne), n_nodes=int(model.ndof // 3), n_dofs=int(model.ndof),
-                       mesh=str(st["mesh"] if mesh is None else mesh)),
+                       mesh=mesh_name,
+                       **({"started_from": started_from} if started_from else {})),
         status=status, message=message, compile_time=compile_time,
         run_time=time.perf_counter() - t_wall0 - compile_time, steps=stats.steps,
         rejected_steps=stats.rejected,
@@ -322,12 +453,13 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
     return res
 
 
-def _checkpoint(path, state, k, dt, rec_t, rec_x, rec_spin, rec_ke, rec_pw, writer):
+def _checkpoint(path, state, k, dt, rec_t, rec_x, rec_spin, rec_ke, rec_pw, writer, identity):
     tmp = path.with_suffix(".tmp.npz")
     pvd = json.dumps(writer.entries if writer is not None else [])
     np.savez(tmp, **state.arrays(), k=np.int64(k), dt=np.float64(dt), rec_t=np.array(rec_t),
              rec_x=np.array(rec_x), rec_spin=np.array(rec_spin), rec_ke=np.array(rec_ke),
-             rec_power=np.array(rec_pw), pvd=np.array(pvd))
+             rec_power=np.array(rec_pw), pvd=np.array(pvd),
+             **{key: np.array(v) for key, v in identity.items()})
     tmp.replace(path)
 
 

@@ -125,6 +125,20 @@ def steady_change(t: np.ndarray, centreline: np.ndarray, scene: Scene) -> float:
     return float(np.linalg.norm(vb - va)) / scale
 
 
+def window_speeds(t, x, scene, n: int = 4) -> list:
+    """Ground speed (m/s) of the CM over each of the last ``n`` half-windows
+    (``scene.run.steady_window`` / 2 each, oldest first): shows whether a
+    "steady" value is settled or caught mid-oscillation."""
+    g = ground_coordinates(mass_centre(np.asarray(x)), scene)
+    t = np.asarray(t)
+    w = scene.run.steady_window / 2
+    speeds = []
+    for k in range(n, 0, -1):
+        m = (t >= t[-1] - k * w - 1e-9) & (t <= t[-1] - (k - 1) * w + 1e-9)
+        speeds.append(float(np.linalg.norm(slope(t[m], g[m]))) if m.sum() >= 2 else math.nan)
+    return speeds
+
+
 def energy_scale(scene: Scene, mass: float | None = None) -> float:
     """Largest energy the scene can plausibly hold (J): weight over the length, the
     bending energy of the strongest eigen-curvature, and the pushes' kinetic energy.

@@ -103,3 +103,32 @@ def test_reference_normals_are_radial_and_outward():
     fn = np.cross((p[:, 1] - p[:, 0]).T, (p[:, 2] - p[:, 0]).T).T
     fn /= np.linalg.norm(fn, axis=0)
     assert np.allclose(np.abs(np.sum(fn * n, axis=0)), 1.0, atol=1e-12)
+
+
+def test_interpolation_matrix_is_exact_for_affine_fields_and_converges():
+    """Coarse -> medium transfer (fem3d.simulate.transfer_state's interpolation):
+    an affine field (a rigid motion, a uniform strain) arrives exactly, also at the
+    medium boundary nodes that lie outside the coarse polygon; a smooth field's
+    error falls as the source mesh is refined."""
+    from fem3d.mesh import cylinder_mesh, interpolation_matrix
+
+    L, R = 13e-3, 0.29e-3
+    coarse, medium, fine = (cylinder_mesh(L, R, m) for m in ("coarse", "medium", "fine"))
+    r_facet = R * np.cos(np.pi / 16)
+    r = np.hypot(medium.p[1], medium.p[2])
+    outside = r > r_facet * (1 + 1e-6)  # between the coarse 16-gon's vertices
+    assert outside.sum() > 100
+    P = interpolation_matrix(coarse, medium.p)
+    assert np.allclose(P.sum(axis=1), 1.0, atol=1e-12)
+    rng = np.random.default_rng(3)
+    A, c = rng.normal(size=(3, 3)), rng.normal(size=3) * R
+    exact = (A @ medium.p).T + c
+    got = P @ ((A @ coarse.p).T + c)
+    assert np.abs(got - exact).max() < 1e-12 * np.abs(exact).max()
+
+    def smooth(p):  # a bend and a section warp, of unit size
+        return np.stack([np.sin(3 * p[0] / L), p[1] * p[0] / (R * L), np.cos(2 * p[2] / R)], 1)
+
+    err = [np.abs(interpolation_matrix(src, fine.p) @ smooth(src.p) - smooth(fine.p)).max()
+           for src in (coarse, medium)]
+    assert err[1] < 0.6 * err[0]

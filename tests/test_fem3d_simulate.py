@@ -92,3 +92,57 @@ def test_every_catalogue_scene_starts_in_3d(name):
     res = simulate(scene, mesh=MeshResolution(8, 1, 8))
     assert res.status == "completed" and len(res.t) == 4
     assert np.all(np.isfinite(res.x)) and res.steps >= 3
+
+
+def test_start_from_a_run_on_another_mesh(tmp_path):
+    """Mesh sequencing (simulate(start_from=...)): a run on a finer mesh continues
+    a coarser run's rolling where it stopped: same time, same centreline and spin
+    (the transfer is exact for the rigid part of the motion), then runs on."""
+    from fem3d.mesh import MeshResolution
+    from fem3d.simulate import simulate
+
+    src = simulate(_scene(0.006), mesh=MeshResolution(8, 1, 4), out=tmp_path / "coarse")
+    assert src.spin_rate[-1] != 0.0
+    scene = with_updates(_scene(0.01), {"fem3d.write_fields": False})
+    res = simulate(scene, mesh=MeshResolution(16, 1, 4), out=tmp_path / "fine",
+                   start_from=tmp_path / "coarse")
+    assert res.status == "completed"
+    assert res.t[0] == pytest.approx(0.006) and len(res.t) == 5
+    R = 1e-3
+    # measured: 7e-9 R and 1e-7 (the motion is nearly rigid over the section)
+    assert np.abs(res.x[0] - src.x[-1]).max() < 1e-6 * R
+    assert res.spin_rate[0] == pytest.approx(src.spin_rate[-1], rel=1e-5)
+    assert res.spin_rate[-1] > 1.2 * res.spin_rate[0]  # and it rolls on, downhill
+    summary = json.loads((tmp_path / "fine" / "summary.json").read_text())
+    assert summary["started_from"]["t"] == pytest.approx(0.006)
+    assert summary["started_from"]["mesh"] == "8x1x4"
+    # the exported start state (what a repository can keep) starts the same run
+    from fem3d.simulate import export_state
+    state = export_state(tmp_path / "coarse", tmp_path / "state.npz")
+    assert state.stat().st_size < 0.2 * (tmp_path / "coarse" / "checkpoint.npz").stat().st_size
+    again = simulate(with_updates(scene, {"run.duration": 0.008}), mesh=MeshResolution(16, 1, 4),
+                     start_from=state)
+    assert np.allclose(again.x, res.x[:3], rtol=0, atol=1e-12)
+    with pytest.raises(SceneError, match="start_from"):
+        simulate(scene, mesh=MeshResolution(16, 1, 4), start_from=tmp_path / "nothing")
+    with pytest.raises(SceneError, match="run.duration"):
+        simulate(_scene(0.004), mesh=MeshResolution(16, 1, 4), start_from=tmp_path / "coarse")
+
+
+def test_stored_medium_state_is_the_curled_rolling_rod():
+    """validation/states/light-angle-medium.npz (the medium-mesh light-angle run at
+    5.62 s, README "fem3d") loads and carries onto another mesh as the curled,
+    rolling rod it was: spin -9.2488 rad/s and chord 7.0531 mm in its own record."""
+    from pathlib import Path
+
+    from fem3d.mesh import MeshResolution
+    from fem3d.simulate import build_model, transfer_state
+    from rodmodel.scene import load_scene
+
+    path = Path(__file__).parents[1] / "validation" / "states" / "light-angle-medium.npz"
+    model, _ = build_model(load_scene("light-angle"), MeshResolution(8, 1, 8))
+    state, info = transfer_state(path, load_scene("light-angle"), model)
+    assert info["mesh"] == "24x3x58" and state.t == pytest.approx(5.62)
+    assert model.spin(state.u, state.v) == pytest.approx(-9.249, abs=0.02)  # 8x1x8: -9.2484
+    c = model.centreline(state.u)
+    assert np.linalg.norm(c[-1] - c[0]) == pytest.approx(7.053e-3, rel=2e-3)

@@ -94,3 +94,19 @@ def test_bad_input_is_refused():
         simulate(scene, initial=np.zeros((5, 13)))
     with pytest.raises(SceneError, match="guess must be"):
         solve_steady(scene, guess=np.zeros(3))
+
+
+def test_window_speeds_resolve_a_change_within_the_steady_windows():
+    """rodmodel.measures.window_speeds (the fem3d convergence table's settled?
+    column): a CM path at 1 mm/s that speeds up to 2 mm/s at 1.5 s reads exactly
+    1 / 1 / 2 / 2 mm/s over the last four half-windows (0.25 s each)."""
+    from rodmodel.measures import window_speeds
+    from rodmodel.scene import load_scene
+
+    t = np.linspace(0.0, 2.0, 201)
+    y = np.where(t < 1.5, 1e-3 * t, 1.5e-3 + 2e-3 * (t - 1.5))
+    x = np.zeros((t.size, 3, 3))
+    x[:, :, 1] = y[:, None]
+    x[:, :, 0] = np.array([-1e-3, 0.0, 1e-3])
+    got = window_speeds(t, x, load_scene("light-angle"))
+    assert np.allclose(got, [1e-3, 1e-3, 2e-3, 2e-3], rtol=1e-9)
