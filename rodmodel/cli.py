@@ -239,10 +239,11 @@ def build_parser() -> argparse.ArgumentParser:
                            "AROUNDxRINGSxLAYERS, e.g. 16x1x14")
         if name == "fem":
             p.add_argument("--resume", action="store_true", help="continue from checkpoints")
-            p.add_argument("--start-from", metavar="RUN_DIR",
+            p.add_argument("--start-from", metavar="RUN_DIR|STATE.npz",
                            help="start from the last checkpoint of another 3D run of the "
                                 "same rod, on any mesh (e.g. a coarse run's steady state "
-                                "for a finer mesh), instead of from rest")
+                                "for a finer mesh, or validation/states/*.npz), instead "
+                                "of from rest")
         p.set_defaults(fn=fn)
     return ap
 
