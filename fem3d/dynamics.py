@@ -570,7 +570,7 @@ class DynamicModel:
         # the medium mesh started with forces 50x its weight)
         mode_v = np.einsum("eij,ej->ei", np.asarray(modes.S),
                            v[self.edofs_np].reshape(self.ne, -1))
-        if np.any(v):  # the forces with the viscous stress of those rates
+        if a0 is None and np.any(v):  # the forces with the viscous stress of those rates
             wv[:, 8:] = mode_v.reshape(self.ne, 3, 3)
             R = self.assemble(u, modes, eps, qn, wv, 0.0)[0]
         if not (np.all(np.isfinite(R)) and bool(jnp.all(jnp.isfinite(modes.alpha)))):
