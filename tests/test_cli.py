@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from rodmodel.cli import main
 
 
@@ -98,4 +100,14 @@ def test_validate_writes_the_report(capsys, tmp_path):
     # toward the light (from +y, the ground's e_y)
     assert all(abs(r["rod_rolling_direction_deg"] - 90.0) < 1.0 for r in rows)
     assert all(r["rod_status"] == "steady-state" for r in rows)
+    # 45 deg has no stored 3D run; 60 deg takes the stored run on the finest mesh
+    from validation.reference import reference_for
+    from rodmodel.scene import builtin_scene
+
+    ref = reference_for(builtin_scene("light-angle"))
+    assert rows[0]["fem3d_source"] == "" and str(rows[0]["fem3d_steady_velocity"]) == "nan"
+    assert rows[1]["fem3d_steady_velocity"] == ref.steady_velocity
+    assert ref.mesh in rows[1]["fem3d_source"] and "stored" in rows[1]["fem3d_source"]
+    assert rows[1]["rod_vs_fem3d"] == pytest.approx(
+        rows[1]["rod_steady_velocity"] / ref.steady_velocity - 1.0)
     assert (out / "fig11.png").stat().st_size > 0

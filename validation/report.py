@@ -7,9 +7,11 @@ For each figure's points the rod model runs twice, batched (jax.vmap): at the sc
 settings and refined (twice the elements, rtol / 10, half the friction regularisation);
 their difference is the rod model's numerical error. With ``--fem-mesh`` every point
 also runs in fem3d and the report gives the rod model's difference from it against the
-5% target (Figs. 11-13). Without it the 3D column says "not run": a 3D point of the
-13 mm rod costs hours on 2 cores (see the README's performance section), so it is run
-by hand, never silently assumed. Writes ``report.md``, ``report.json`` and one PNG per
+5% target (Figs. 11-13). Without it the 3D column holds the points measured by hand
+and stored in ``validation/reference_3d.toml`` (:mod:`validation.reference`: a 3D point
+of the 13 mm rod costs hours on 2 cores, see the README's performance section), each
+with its mesh and whether it settled and is mesh-converged, and says "not run" where
+none was; nothing is assumed. Writes ``report.md``, ``report.json`` and one PNG per
 figure.
 """
 
@@ -75,16 +77,28 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
     axis = parse_vary(scene, case.quick_vary if quick else case.vary)
     base = run_map(scene, [axis], progress=progress)
     fine = run_map(refined(scene), [axis], progress=progress)
-    fem = [None] * len(axis.values)
+    scenes = map_scenes(scene, [axis])
     if fem_mesh:
         from fem3d.simulate import simulate as simulate_fem
 
-        fem = [simulate_fem(with_updates(s, {"fem3d.mesh": fem_mesh}), progress=progress)
-               for s in map_scenes(scene, [axis])]
+        fem = []
+        for s in scenes:
+            r = simulate_fem(with_updates(s, {"fem3d.mesh": fem_mesh}), progress=progress)
+            fem.append((r.measures.get("steady_velocity", math.nan),
+                        f"{fem_mesh}, run here ({r.status})"))
+    else:
+        from .reference import load_points, reference_for
+
+        points = load_points()
+        fem = []
+        for s in scenes:
+            ref = reference_for(s, points)
+            fem.append((ref.steady_velocity, f"{ref.label()}, stored {ref.date}")
+                       if ref else (math.nan, ""))
     rows = []
     for i, value in enumerate(axis.values):
         v, vf = float(base["steady_velocity"][i]), float(fine["steady_velocity"][i])
-        v3 = fem[i].measures.get("steady_velocity", math.nan) if fem[i] else math.nan
+        v3, source = fem[i]
         rows.append({
             axis.key: value, "unit": axis.unit,
             "rod_steady_velocity": v, "rod_refined_steady_velocity": vf,
@@ -95,6 +109,7 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             "rod_rolling_direction_deg": math.degrees(
                 float(base["rolling_direction_angle"][i])),
             "fem3d_steady_velocity": v3,
+            "fem3d_source": source,
             "rod_vs_fem3d": relative_difference(v, v3),
         })
     return {"figure": case.figure, "scene": case.scene, "key": axis.key, "paper": case.paper,
@@ -122,8 +137,8 @@ def markdown(cases: list[dict], quick: bool) -> str:
         lines += [f"## {c['figure']} ({c['scene']}, varying {key})", "",
                   f"Paper: {c['paper']}.", ""]
         lines += [f"| {key} ({c['rows'][0]['unit']}) | rod v (mm/s) | refined (mm/s) | "
-                  "numerical error | 3D v (mm/s) | rod vs 3D | verdict |",
-                  "|---|---|---|---|---|---|---|"]
+                  "numerical error | 3D v (mm/s) | rod vs 3D | verdict | 3D source |",
+                  "|---|---|---|---|---|---|---|---|"]
         for r in c["rows"]:
             d = r["rod_vs_fem3d"]
             if not math.isfinite(d):
@@ -132,16 +147,22 @@ def markdown(cases: list[dict], quick: bool) -> str:
                 verdict = "trend only"
             else:
                 verdict = "within target" if abs(d) <= TARGET else "OUTSIDE target"
-            if r["rod_status"] != "steady":  # its 'steady velocity' is the last window's
+                if "not mesh-converged" in r["fem3d_source"]:
+                    verdict += " (3D not mesh-converged)"
+            # a simulated point that is not steady reports its last window's velocity
+            # (a solved steady state, "steady-state", is steady by construction)
+            if r["rod_status"] not in ("steady", "steady-state"):
                 verdict += f"; rod {r['rod_status']}, not steady"
             lines.append(f"| {r[key]:.4g} | {_mm(r['rod_steady_velocity'])} | "
                          f"{_mm(r['rod_refined_steady_velocity'])} | "
                          f"{_pct(r['rod_numerical_error'])} | "
-                         f"{_mm(r['fem3d_steady_velocity'])} | {_pct(d)} | {verdict} |")
+                         f"{_mm(r['fem3d_steady_velocity'])} | {_pct(d)} | {verdict} | "
+                         f"{r['fem3d_source'] or '—'} |")
         lines += ["", f"![{c['figure']}]({c['figure']}.png)", ""]
     if not any(c["fem3d_mesh"] for c in cases):
-        lines += ["3D reference not run in this report (pass `--fem-mesh coarse|medium|fine`;"
-                  " hours per point on 2 cores).", ""]
+        lines += ["3D values: the runs stored in `validation/reference_3d.toml` (its `command`"
+                  " and `note` per point say how each was measured); rerun them here with "
+                  "`--fem-mesh coarse|medium|fine` (hours per point on 2 cores).", ""]
     return "\n".join(lines)
 
 
@@ -159,7 +180,7 @@ def plot_case(c: dict, out: Path) -> Path:
             label="rod model, refined")
     v3 = [1e3 * r["fem3d_steady_velocity"] for r in c["rows"]]
     if any(math.isfinite(v) for v in v3):
-        ax.plot(x, v3, "s", label=f"fem3d ({c['fem3d_mesh']})")
+        ax.plot(x, v3, "s", label=f"fem3d ({c['fem3d_mesh'] or 'stored runs, finest mesh'})")
     ax.set_xlabel(f"{key} ({c['rows'][0]['unit']})")
     ax.set_ylabel("steady velocity (mm/s)")
     ax.set_title(f"{c['figure']} (paper: {c['paper']})", fontsize=9)

@@ -1,0 +1,57 @@
+"""The stored 3D reference points (validation/reference_3d.toml) and their matching."""
+
+import math
+
+import pytest
+
+from rodmodel.scene import SceneError, builtin_scene, with_updates
+from validation.reference import DEFAULT_PATH, load_points, reference_for, same_physics
+
+
+def test_every_stored_point_loads_with_its_provenance():
+    points = load_points()
+    assert points, f"{DEFAULT_PATH} holds no points"
+    for p in points:
+        assert p.steady_velocity > 0 and p.hex > 0
+        assert p.date and p.command
+        assert p.mesh in p.label()
+
+
+def test_same_physics_ignores_numerics_not_physics():
+    a = builtin_scene("light-angle")
+    numerics = with_updates(a, {"rod_model.n_elements": 7, "run.duration": "0.3 s",
+                                "fem3d.mesh": "fine"})
+    assert same_physics(a, numerics)
+    tilted = with_updates(a, {"light.angle": a.stimulus[0].elevation * (1 + 1e-6)})
+    assert not same_physics(a, tilted)
+    assert not same_physics(a, with_updates(a, {"rod.diameter": "0.6 mm"}))
+
+
+def test_reference_for_takes_the_finest_mesh_of_a_point():
+    scene = builtin_scene("light-angle")
+    points = load_points()
+    same = [p for p in points if same_physics(p.scene, scene)]
+    ref = reference_for(scene, points)
+    assert ref is not None and ref.hex == max(p.hex for p in same)
+    assert reference_for(with_updates(scene, {"light.angle": "45 deg"}), points) is None
+
+
+@pytest.mark.parametrize("text, field", [
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\n'
+     'steady_velocity = "1 mm"\nsettled = true\nmesh_converged = false\ndate = "d"\n'
+     'command = "c"', "steady_velocity"),
+    ('scene = "light-angle"\nset = {}\nmesh = "huge"\nhex = 1\n'
+     'steady_velocity = "1 mm/s"\nsettled = true\nmesh_converged = false\ndate = "d"\n'
+     'command = "c"', "mesh"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\nspeed = 1\n'
+     'steady_velocity = "1 mm/s"\nsettled = true\nmesh_converged = false\ndate = "d"\n'
+     'command = "c"', "unknown key"),
+    ('scene = "light-angle"\nset = { "rod.colour" = 1 }\nmesh = "coarse"\nhex = 1\n'
+     'steady_velocity = "1 mm/s"\nsettled = true\nmesh_converged = false\ndate = "d"\n'
+     'command = "c"', "rod.colour"),
+])
+def test_a_bad_point_is_refused_by_field(tmp_path, text, field):
+    path = tmp_path / "ref.toml"
+    path.write_text("[[point]]\n" + text + "\n")
+    with pytest.raises(SceneError, match=field):
+        load_points(path)

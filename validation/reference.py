@@ -1,0 +1,124 @@
+"""The 3D reference points measured by hand, stored with how they were measured.
+
+A settled 3D point of the paper's 13 mm rod costs hours on 2 cores (README,
+"fem3d"), so the validation report does not rerun them: it reads the points of
+``validation/reference_3d.toml`` (each a fem3d run: scene and updates, mesh,
+steady velocity, whether it settled and whether it is mesh-converged, date and
+command) and matches them to its cases by the physics of the scene (rod,
+damping, ground, stimulus, pushes; not the numerical settings). Where several
+meshes were run for one point, the one with the most elements is the reference.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rodmodel.scene import Scene, SceneError, builtin_scene, scene_to_dict, with_updates
+from rodmodel.units import to_si
+
+__all__ = ["ReferencePoint", "load_points", "same_physics", "reference_for", "DEFAULT_PATH"]
+
+DEFAULT_PATH = Path(__file__).with_name("reference_3d.toml")
+
+#: the parts of a scene that set its physics (the rest is numerics and output)
+PHYSICS = ("rod", "damping", "ground", "stimulus", "push")
+
+_KEYS = {"scene", "set", "mesh", "hex", "steady_velocity", "settled", "mesh_converged",
+         "date", "command", "note"}
+
+
+@dataclass(frozen=True)
+class ReferencePoint:
+    """One 3D run: ``steady_velocity`` in m/s, ``scene`` the built-in scene with the
+    run's ``updates`` applied."""
+
+    scene: Scene
+    updates: dict = field(hash=False)
+    mesh: str
+    hex: int
+    steady_velocity: float
+    settled: bool
+    mesh_converged: bool
+    date: str
+    command: str
+    note: str
+
+    def label(self) -> str:
+        """How the report names the value's source, e.g. 'medium, settled'."""
+        state = "settled" if self.settled else "not settled"
+        conv = "mesh-converged" if self.mesh_converged else "not mesh-converged"
+        return f"{self.mesh} ({self.hex} hex), {state}, {conv}"
+
+
+def _point(d: dict, where: str) -> ReferencePoint:
+    unknown = sorted(set(d) - _KEYS)
+    if unknown:
+        raise SceneError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(_KEYS)}")
+    missing = sorted(_KEYS - set(d) - {"note"})
+    if missing:
+        raise SceneError(f"{where}: missing {missing}")
+    from fem3d.mesh import resolve_mesh
+
+    scene = with_updates(builtin_scene(d["scene"]), dict(d["set"]))
+    try:
+        resolve_mesh(d["mesh"], scene.rod.length, scene.rod.radius)
+    except ValueError as err:
+        raise SceneError(f"{where}.mesh: {err}") from None
+    v = to_si(d["steady_velocity"], "m/s", f"{where}.steady_velocity")
+    if not v > 0:
+        raise SceneError(f"{where}.steady_velocity: must be > 0, got {d['steady_velocity']!r}")
+    for key in ("settled", "mesh_converged"):
+        if not isinstance(d[key], bool):
+            raise SceneError(f"{where}.{key}: true or false, got {d[key]!r}")
+    return ReferencePoint(scene, dict(d["set"]), str(d["mesh"]), int(d["hex"]), v,
+                          d["settled"], d["mesh_converged"], str(d["date"]),
+                          str(d["command"]), str(d.get("note", "")))
+
+
+def load_points(path: Path | str = DEFAULT_PATH) -> list[ReferencePoint]:
+    """Every point of the file, validated (scene, updates, mesh, units) before use."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        raise SceneError(f"3D reference points: cannot read {path}: {err}") from None
+    return [_point(d, f"{path.name}: point {i + 1}") for i, d in enumerate(data.get("point", []))]
+
+
+def _flat(x, prefix=""):
+    if isinstance(x, dict):
+        for k, v in x.items():
+            yield from _flat(v, f"{prefix}.{k}" if prefix else k)
+    elif isinstance(x, (list, tuple)):
+        yield f"{prefix}#", len(x)
+        for i, v in enumerate(x):
+            yield from _flat(v, f"{prefix}[{i}]")
+    else:
+        yield prefix, x
+
+
+def same_physics(a: Scene, b: Scene, rtol: float = 1e-9) -> bool:
+    """Whether two scenes describe the same physical set-up (the sections of PHYSICS
+    equal, numbers to ``rtol``), whatever their names, run and model settings."""
+    fa = dict(_flat({k: v for k, v in scene_to_dict(a, units=False).items() if k in PHYSICS}))
+    fb = dict(_flat({k: v for k, v in scene_to_dict(b, units=False).items() if k in PHYSICS}))
+    if fa.keys() != fb.keys():
+        return False
+    for k, x in fa.items():
+        y = fb[k]
+        if isinstance(x, float) or isinstance(y, float):
+            if not math.isclose(float(x), float(y), rel_tol=rtol, abs_tol=1e-300):
+                return False
+        elif x != y:
+            return False
+    return True
+
+
+def reference_for(scene: Scene, points: list[ReferencePoint] | None = None):
+    """The stored 3D point of this scene's physics on the finest mesh run, or None."""
+    points = load_points() if points is None else points
+    matches = [p for p in points if same_physics(p.scene, scene)]
+    return max(matches, key=lambda p: p.hex) if matches else None
