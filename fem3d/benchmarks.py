@@ -199,7 +199,7 @@ def convergence(scene_name: str = "light-angle", meshes=("coarse", "medium", "fi
     from rodmodel.output import jsonable
     from rodmodel.scene import load_scene, with_updates
 
-    from .mesh import resolve_mesh
+    from .mesh import polygon_section, resolve_mesh
     from .simulate import Fem3dError, simulate
 
     scene = load_scene(scene_name)
@@ -226,7 +226,10 @@ def convergence(scene_name: str = "light-angle", meshes=("coarse", "medium", "fi
         previous = run_dir
         s = res.summary()
         origin = s.get("started_from")
+        area, inertia = polygon_section(res_mesh.n_around)
         rows.append(dict(mesh=mesh, n_around=res_mesh.n_around, n_elements=s["n_elements"],
+                         # the polygon's bending stiffness per weight against the disk's
+                         section_EI_per_weight=inertia / area,
                          n_dofs=s["n_dofs"], status=s["status"],
                          started=(f"{Path(origin['run']).name} at {origin['t']:.3g} s"
                                   if origin else "rest"),
@@ -244,13 +247,14 @@ def convergence(scene_name: str = "light-angle", meshes=("coarse", "medium", "fi
     root.mkdir(parents=True, exist_ok=True)
     (root / "convergence.json").write_text(json.dumps(jsonable(table), indent=2))
     lines = [f"# {scene.name}: steady velocity against the 3D mesh", "",
-             "| mesh | hex | dofs | started from | status | simulated (s) | until (s) "
-             "| steady (mm/s) | last four half-windows (mm/s) | mean (mm/s) "
-             "| wall, this call (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| mesh | hex | dofs | section EI/weight | started from | status "
+             "| simulated (s) | until (s) | steady (mm/s) | last four half-windows (mm/s) "
+             "| mean (mm/s) | wall, this call (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         halves = " / ".join(f"{v * 1e3:.4g}" for v in r["last_windows"])
-        lines.append(f"| {r['mesh']} | {r['n_elements']} | {r['n_dofs']} | {r['started']} | "
+        lines.append(f"| {r['mesh']} | {r['n_elements']} | {r['n_dofs']} | "
+                     f"{r['section_EI_per_weight']:.4f} | {r['started']} | "
                      f"{r['status']} | {r['simulated_s']:.3g} | {r['end_s']:.3g} | "
                      f"{r['steady_velocity'] * 1e3:.4g} | {halves} | "
                      f"{r['mean_velocity'] * 1e3:.4g} | {r['run_time_s']:.0f} |")

@@ -36,6 +36,7 @@ __all__ = [
     "parse_resolution",
     "cylinder_mesh",
     "polygon_bump",
+    "polygon_section",
     "element_quality",
     "lateral_facets",
     "reference_normals",
@@ -145,6 +146,21 @@ def polygon_bump(radius: float, n_around: int) -> float:
     the circle of radius R rises when it rolls over a vertex:
     R * (1 - cos(pi / n_around))."""
     return radius * (1.0 - math.cos(math.pi / n_around))
+
+
+def polygon_section(n_around: int) -> tuple[float, float]:
+    """Area and second moment of the O-grid's section, a regular n_around-gon
+    inscribed in the circle, over those of the disk: (n / 2 pi) sin(2 pi / n) and
+    (n / 6 pi) sin(2 pi / n) (2 + cos(2 pi / n)) (sum of the n triangles from the
+    centre; the bilinear quads tile the polygon exactly).  What it does to a result:
+    the rod's bending stiffness per weight, E I / (rho g A), is short by the ratio of
+    the two, 2.5% / 1.1% / 0.6% at 16 / 24 / 32 around; the light-angle velocity goes
+    as (E / rho g)^2.3 (README, "fem3d"), so that alone puts the coarse / medium / fine
+    meshes ~6 / 2.6 / 1.5% slow."""
+    a = 2.0 * math.pi / n_around
+    area = n_around * math.sin(a) / (2.0 * math.pi)
+    inertia = n_around * math.sin(a) * (2.0 + math.cos(a)) / (6.0 * math.pi)
+    return area, inertia
 
 
 def _section(radius: float, n_around: int, n_radial: int, core_fraction: float,

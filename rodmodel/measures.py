@@ -43,12 +43,23 @@ def circle_radius(xy: np.ndarray) -> float:
     return math.inf if r > 1e4 * span else r
 
 
-def curvature_radius_3d(pts: np.ndarray) -> float:
-    """1 / mean discrete curvature of a 3D polyline (n, 3); inf if straight."""
+def _turning(pts: np.ndarray):
     e = np.diff(pts, axis=0)
     t = e / np.linalg.norm(e, axis=1, keepdims=True)
     ds = 0.5 * (np.linalg.norm(e[1:], axis=1) + np.linalg.norm(e[:-1], axis=1))
-    ang = np.arccos(np.clip(np.sum(t[1:] * t[:-1], axis=1), -1.0, 1.0))
+    return np.arccos(np.clip(np.sum(t[1:] * t[:-1], axis=1), -1.0, 1.0)), ds
+
+
+def local_curvature(pts: np.ndarray) -> np.ndarray:
+    """Discrete curvature (1/m) at the interior points of a 3D polyline (n, 3): the
+    turning angle there over the mean length of its two segments; (n - 2,)."""
+    ang, ds = _turning(pts)
+    return ang / ds
+
+
+def curvature_radius_3d(pts: np.ndarray) -> float:
+    """1 / mean discrete curvature of a 3D polyline (n, 3); inf if straight."""
+    ang, ds = _turning(pts)
     k = float(np.sum(ang) / np.sum(ds))
     return math.inf if k < 1e-12 else 1.0 / k
 

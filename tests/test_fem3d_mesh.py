@@ -6,7 +6,7 @@ import pytest
 import skfem
 
 from fem3d.mesh import (MeshResolution, cylinder_mesh, element_quality, lateral_facets,
-                        polygon_bump, reference_normals, resolve_mesh)
+                        polygon_bump, polygon_section, reference_normals, resolve_mesh)
 
 L, R = 13e-3, 0.29e-3
 
@@ -132,3 +132,21 @@ def test_interpolation_matrix_is_exact_for_affine_fields_and_converges():
     err = [np.abs(interpolation_matrix(src, fine.p) @ smooth(src.p) - smooth(fine.p)).max()
            for src in (coarse, medium)]
     assert err[1] < 0.6 * err[0]
+
+
+@pytest.mark.parametrize("n_around, n_radial", [(16, 1), (24, 3)])
+def test_polygon_section_is_the_meshes_section(n_around, n_radial):
+    """The closed form against the mesh itself: its volume and its second moment
+    about the axis (y^2 + z^2 over the hexes, 2x2x2 Gauss: exact for trilinear
+    maps of straight-edged prisms), over those of the cylinder."""
+    from skfem import Basis, ElementHex1, Functional
+
+    L = 4 * R
+    mesh = cylinder_mesh(L, R, MeshResolution(n_around, n_radial, 2))
+    basis = Basis(mesh, ElementHex1(), intorder=3)
+    vol = Functional(lambda w: 1.0 + 0.0 * w.x[0]).assemble(basis)
+    polar = Functional(lambda w: w.x[1] ** 2 + w.x[2] ** 2).assemble(basis)
+    area, inertia = polygon_section(n_around)
+    assert vol / (math.pi * R**2 * L) == pytest.approx(area, rel=1e-12)
+    assert polar / (0.5 * math.pi * R**4 * L) == pytest.approx(inertia, rel=1e-12)
+    assert polygon_section(4096) == pytest.approx((1.0, 1.0), rel=1e-5)

@@ -2,6 +2,8 @@
 
 import math
 
+import numpy as np
+
 import pytest
 
 from rodmodel.scene import SceneError, builtin_scene, with_updates
@@ -55,3 +57,24 @@ def test_a_bad_point_is_refused_by_field(tmp_path, text, field):
     path.write_text("[[point]]\n" + text + "\n")
     with pytest.raises(SceneError, match=field):
         load_points(path)
+
+
+def test_steady_shapes_of_the_stored_state_and_the_rod_model():
+    """validation.compare.steady_shapes on the stored medium state: both steady
+    states of this mirror-symmetric scene are mirror-symmetric along the rod (an
+    independent check of the profiles' bookkeeping), the 3D chord is the one its run
+    recorded, and both rods rest near one radius high where they touch."""
+    from pathlib import Path
+
+    from validation.compare import steady_shapes
+
+    state = Path(__file__).parents[1] / "validation" / "states" / "light-angle-medium.npz"
+    scene = builtin_scene("light-angle")
+    shapes = steady_shapes(scene, state, n_elements=16, points=11)
+    R = scene.rod.radius
+    for name in ("3D", "rod"):
+        h = np.array(shapes[name]["height"])
+        assert np.allclose(h, h[::-1], atol=1e-3 * R), name
+        assert R * 0.95 < h.min() < R * 1.1, name
+    assert shapes["3D"]["chord"] == pytest.approx(7.0531e-3, rel=1e-4)
+    assert shapes["3D"]["spin_rate"] == pytest.approx(-9.2488, rel=1e-3)

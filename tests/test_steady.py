@@ -110,3 +110,19 @@ def test_window_speeds_resolve_a_change_within_the_steady_windows():
     x[:, :, 0] = np.array([-1e-3, 0.0, 1e-3])
     got = window_speeds(t, x, load_scene("light-angle"))
     assert np.allclose(got, [1e-3, 1e-3, 2e-3, 2e-3], rtol=1e-9)
+
+
+def test_local_curvature_of_a_helix_is_its_closed_form():
+    """rodmodel.measures.local_curvature (validation.compare.steady_shapes) on a
+    helix of radius a and pitch 2 pi b: kappa = a / (a^2 + b^2) everywhere, to the
+    discretisation's O(h^2); and the mean over a circle arc gives its radius."""
+    from rodmodel.measures import curvature_radius_3d, local_curvature
+
+    a, b = 2e-3, 0.5e-3
+    for n, tol in ((200, 2e-4), (400, 5e-5)):
+        th = np.linspace(0.0, 4.0, n)
+        pts = np.stack([a * np.cos(th), a * np.sin(th), b * th], axis=1)
+        assert np.allclose(local_curvature(pts), a / (a**2 + b**2), rtol=tol)
+    arc = np.linspace(0.0, 3.0, 300)
+    circle = 3e-3 * np.stack([np.cos(arc), np.sin(arc), 0 * arc], axis=1)
+    assert curvature_radius_3d(circle) == pytest.approx(3e-3, rel=1e-4)

@@ -83,6 +83,56 @@ def plot_paths(rod, fem, scene: Scene, path: Path) -> None:
     plt.close(fig)
 
 
+def steady_shapes(scene: Scene, state, n_elements: int = 64, points: int = 11) -> dict:
+    """The shape of a stored 3D state (a run directory or a state file of
+    ``fem3d.simulate.export_state``, e.g. ``validation/states/light-angle-medium.npz``)
+    beside the rod model's steady rolling of the same scene (``rodmodel.steady``, at
+    ``n_elements``): along the arc length, each section's centre height above the
+    ground and the local curvature, plus chord, spin and CM speed. Where two steady
+    velocities differ, this says whether the rods lie differently on the ground."""
+    from fem3d.simulate import build_model, transfer_state
+    from rodmodel.measures import local_curvature
+    from rodmodel.scene import ground_frame, with_updates
+    from rodmodel.steady import solve_steady
+
+    model, _ = build_model(scene, str(np.load(state)["mesh"]) if str(state).endswith(".npz")
+                           else None)
+    st, _ = transfer_state(state, scene, model)
+    c3 = model.centreline(st.u)
+    v_cm = model.node_mass @ st.v.reshape(-1, 3) / model.node_mass.sum()
+    sol = solve_steady(with_updates(scene, {"rod_model.n_elements": n_elements}))
+    cr = sol.state[:, :3]
+    n = np.array(ground_frame(scene.ground)[2])
+    out = {"3D": {}, "rod": {}}
+    for name, c, spin in (("3D", c3, model.spin(st.u, st.v)), ("rod", cr, sol.spin_rate)):
+        s = np.linspace(0.0, 1.0, len(c))
+        k = local_curvature(c)
+        q = np.linspace(0.0, 1.0, points)
+        out[name] = {
+            "s": q.tolist(),
+            "height": np.interp(q, s, c @ n).tolist(),
+            "curvature": np.interp(q, s[1:-1], k).tolist(),
+            "chord": float(np.linalg.norm(c[-1] - c[0])),
+            "spin_rate": float(spin),
+        }
+    out["rod"]["cm_speed"] = sol.measures["steady_velocity"]
+    # the state's instantaneous CM speed (the run's steady velocity is a window's slope)
+    out["3D"]["cm_speed"] = float(np.linalg.norm(v_cm - (v_cm @ n) * n))
+    out["3D"]["state_time"] = float(st.t)
+    return out
+
+
+def print_shapes(shapes: dict) -> None:
+    a, b = shapes["3D"], shapes["rod"]
+    print(f"{'s/L':>6s} {'height 3D':>10s} {'rod (mm)':>9s} {'curv. 3D':>9s} {'rod (1/mm)':>11s}")
+    for i, s in enumerate(a["s"]):
+        print(f"{s:6.2f} {a['height'][i] * 1e3:10.4f} {b['height'][i] * 1e3:9.4f} "
+              f"{a['curvature'][i] / 1e3:9.4f} {b['curvature'][i] / 1e3:11.4f}")
+    print(f"chord: 3D {a['chord'] * 1e3:.4f} mm, rod {b['chord'] * 1e3:.4f} mm; spin: 3D "
+          f"{a['spin_rate']:.4f}, rod {b['spin_rate']:.4f} rad/s; CM speed: 3D "
+          f"{a['cm_speed'] * 1e3:.4f}, rod {b['cm_speed'] * 1e3:.4f} mm/s")
+
+
 def print_table(table: dict) -> None:
     units = {"mean_velocity": ("mm/s", 1e3), "steady_velocity": ("mm/s", 1e3),
              "spin_rate": ("rad/s", 1.0), "heading_change": ("deg", 180 / math.pi),
@@ -95,3 +145,18 @@ def print_table(table: dict) -> None:
         print(f"{k + ' (' + u + ')':22s}{r['rod'] * f:12.4g}{r['fem3d'] * f:12.4g}"
               f"{'' if math.isnan(d) else f'{100 * d:+.1f} %':>12s}")
     print(f"run time: rod {table['rod_run_time_s']:.1f} s, fem3d {table['fem3d_run_time_s']:.1f} s")
+
+
+if __name__ == "__main__":
+    import argparse
+
+    from rodmodel.scene import load_scene
+
+    ap = argparse.ArgumentParser(
+        prog="python -m validation.compare",
+        description="the shape of a stored 3D state beside the rod model's steady rolling")
+    ap.add_argument("state", help="3D run directory or state file (validation/states/*.npz)")
+    ap.add_argument("--scene", default="light-angle")
+    ap.add_argument("--elements", type=int, default=64)
+    args = ap.parse_args()
+    print_shapes(steady_shapes(load_scene(args.scene), args.state, args.elements))
