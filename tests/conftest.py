@@ -18,7 +18,7 @@ FILE_SECONDS = {
     "test_rod_physics.py": 300, "test_figures.py": 170, "test_compare.py": 163,
     "test_pareto.py": 143, "test_fem3d_simulate.py": 145, "test_catalogue.py": 100,
     "test_integrate.py": 97, "test_cli.py": 95, "test_compare_heat.py": 92,
-    "test_steady.py": 77, "test_fem3d_dynamics.py": 76, "test_stress.py": 67,
+    "test_steady.py": 77, "test_fem3d_dynamics.py": 76, "test_stress.py": 85,
     "test_fem3d_contact.py": 53, "test_fem3d_static.py": 48, "test_contact.py": 25,
     "test_fem3d_kernels.py": 22, "test_reference.py": 45,
 }

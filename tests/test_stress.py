@@ -48,3 +48,29 @@ def test_unknown_sweep_is_refused(capsys):
     with pytest.raises(SystemExit):
         main(["--sweeps", "viscosity"])
     assert "viscosity" in capsys.readouterr().err
+
+
+def test_tiny_fem3d_sweep_end_to_end(tmp_path):
+    """The same sweep through fem3d (an 8x1x4 mesh, 10 ms): each point's refined run
+    is a quarter of the step tolerance on the same mesh."""
+    from validation.stress import refined_pair
+
+    scene = with_updates(builtin_scene("light-angle"), {
+        "run.duration": "0.01 s", "run.output_interval": "0.005 s",
+        "run.stop_when_steady": False, "fem3d.mesh": "8x1x4", "fem3d.write_fields": False})
+    base, fine = refined_pair(scene, "fem3d")
+    assert fine.fem3d.step_tolerance == base.fem3d.step_tolerance / 4
+    sweep = Sweep("friction", "ground.friction", (0.5,), (0.5,), "mu")
+    rows = run_sweep(scene, sweep, log=lambda *a: None, model="fem3d")
+    assert rows[0]["status"] in ("ok", "unconverged") and np.isfinite(rows[0]["velocity_mm_s"])
+    write(rows, tmp_path, "tiny", model="fem3d")
+    assert "fem3d stress sweeps" in (tmp_path / "stress.md").read_text()
+
+
+def test_fem3d_sweeps_refuse_what_they_cannot_run(capsys):
+    with pytest.raises(SystemExit):
+        main(["--model", "fem3d", "--sweeps", "tolerance"])
+    assert "tolerance" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--model", "fem3d", "--mesh", "7x1x4"])
+    assert "--mesh" in capsys.readouterr().err

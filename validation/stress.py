@@ -1,13 +1,15 @@
-"""Stability stress tests of the rod model: sweeps far from the paper's rod.
+"""Stability stress tests of both models: sweeps far from the paper's rod.
 
     python -m validation.stress [--sweeps stiffness density ...] [--elements 16]
         [--duration "0.5 s"] [--out DIR]
+    python -m validation.stress --model fem3d [--mesh 16x1x14] [--duration "0.1 s"] ...
 
 Each sweep varies one field of the light-angle scene (60 deg) over a wide range
 (Young's modulus 1 MPa-1 GPa, density 1e3-1e6 kg/m^3, slenderness L/D 10-250,
 eigenstrain amplitude up to 0.3, friction 0-1, step-size tolerance 1e-2-1e-5) and runs
-every point twice: at the sweep's settings and refined (twice the elements, rtol / 10).
-A point is
+every point twice: at the sweep's settings and refined (rod model: twice the elements,
+rtol / 10; fem3d: a quarter of the step tolerance on the same mesh, so its mesh error
+is not in the check: see the README's mesh table for that). A point is
 
 - ``ok`` when both runs complete and their mean velocities agree within 5% (or within
   0.1% of the scene's speed scale R / t_ref, when the rod hardly moves);
@@ -84,19 +86,33 @@ def classify(base, fine, speed_scale: float) -> tuple[str, float, str]:
                                  f"({1e3 * vb:.4g} vs {1e3 * vf:.4g} mm/s)")
 
 
-def run_sweep(scene, sweep: Sweep, log=print) -> list[dict]:
-    from rodmodel.rod import reference_time
-    from rodmodel.simulation import SimulationError, simulate
+MODELS = ("rod", "fem3d")
 
+
+def refined_pair(s, model: str):
+    """The point's two scenes: as given and refined (module doc)."""
+    if model == "fem3d":
+        return s, with_updates(s, {"fem3d.step_tolerance": s.fem3d.step_tolerance / 4})
     from .report import refined
+
+    return s, with_updates(refined(s), {"rod_model.slip_speed": s.rod_model.slip_speed})
+
+
+def run_sweep(scene, sweep: Sweep, log=print, model: str = "rod") -> list[dict]:
+    from rodmodel.rod import reference_time
+    from rodmodel.simulation import SimulationError
+
+    if model == "fem3d":
+        from fem3d.simulate import simulate
+    else:
+        from rodmodel.simulation import simulate
 
     rows = []
     for value, num in zip(sweep.values, sweep.numeric):
         s = with_updates(scene, {sweep.key: value})
         t0 = time.perf_counter()
         runs = []
-        for sc in (s, with_updates(refined(s), {"rod_model.slip_speed":
-                                                s.rod_model.slip_speed})):
+        for sc in refined_pair(s, model):
             try:
                 runs.append(simulate(sc, progress=False))
             except SimulationError as err:  # keeps the good part in err.result
@@ -114,13 +130,15 @@ def run_sweep(scene, sweep: Sweep, log=print) -> list[dict]:
     return rows
 
 
-def write(rows: list[dict], out: Path, settings: str) -> list[Path]:
+def write(rows: list[dict], out: Path, settings: str, model: str = "rod") -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "stress.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=FIELDS)
         w.writeheader()
         w.writerows(rows)
-    lines = [f"Rod model stress sweeps ({settings}; refined: 2x elements, rtol / 10).", "",
+    how = ("fem3d stress sweeps ({}; refined: step tolerance / 4, same mesh)" if model == "fem3d"
+           else "Rod model stress sweeps ({}; refined: 2x elements, rtol / 10)")
+    lines = [how.format(settings) + ".", "",
              "| sweep | value | status | mean v mm/s | refined mm/s | difference | wall s | "
              "message |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -161,26 +179,44 @@ def write(rows: list[dict], out: Path, settings: str) -> list[Path]:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--sweeps", nargs="+", default=list(SWEEPS), metavar="NAME",
-                    help=f"any of {', '.join(SWEEPS)}")
-    ap.add_argument("--elements", type=int, default=16)
-    ap.add_argument("--duration", default="0.5 s")
+    ap.add_argument("--sweeps", nargs="+", default=None, metavar="NAME",
+                    help=f"any of {', '.join(SWEEPS)} (default: all; fem3d: all but "
+                         "tolerance)")
+    ap.add_argument("--model", choices=MODELS, default="rod")
+    ap.add_argument("--elements", type=int, default=16, help="rod model elements")
+    ap.add_argument("--mesh", default="16x1x14", help="fem3d mesh (preset or AxRxL)")
+    ap.add_argument("--duration", default=None,
+                    help="simulated from rest (default 0.5 s rod model, 0.1 s fem3d)")
     ap.add_argument("--out", type=Path, default=Path("stress"))
     args = ap.parse_args(argv)
+    if args.sweeps is None:
+        args.sweeps = [n for n in SWEEPS if args.model == "rod" or n != "tolerance"]
     unknown = [s for s in args.sweeps if s not in SWEEPS]
     if unknown:
         ap.error(f"--sweeps: unknown {unknown}; choose from {list(SWEEPS)}")
     if args.elements < 2:
         ap.error("--elements: at least 2")
+    if args.model == "fem3d" and "tolerance" in args.sweeps:
+        ap.error("--sweeps tolerance: the rod model's rtol; fem3d's step is its own refined run")
+    duration = args.duration or ("0.1 s" if args.model == "fem3d" else "0.5 s")
     scene = with_updates(builtin_scene("light-angle"), {
-        "rod_model.n_elements": args.elements, "run.duration": args.duration,
-        "run.stop_when_steady": False})
+        "rod_model.n_elements": args.elements, "run.duration": duration,
+        "run.stop_when_steady": False, "fem3d.mesh": args.mesh, "fem3d.write_fields": False})
+    if args.model == "fem3d":
+        from fem3d.mesh import resolve_mesh
+
+        try:
+            resolve_mesh(args.mesh, scene.rod.length, scene.rod.radius)
+        except ValueError as err:
+            ap.error(f"--mesh: {err}")
     for name in args.sweeps:  # every point validates before any compute
         for value in SWEEPS[name].values:
             with_updates(scene, {SWEEPS[name].key: value})
-    rows = [row for name in args.sweeps for row in run_sweep(scene, SWEEPS[name])]
-    for p in write(rows, args.out, f"light-angle 60 deg, {args.elements} elements, "
-                                    f"{args.duration} from rest"):
+    rows = [row for name in args.sweeps
+            for row in run_sweep(scene, SWEEPS[name], model=args.model)]
+    size = f"mesh {args.mesh}" if args.model == "fem3d" else f"{args.elements} elements"
+    for p in write(rows, args.out, f"light-angle 60 deg, {size}, {duration} from rest",
+                   model=args.model):
         print(p)
 
 
