@@ -29,12 +29,20 @@ def test_same_physics_ignores_numerics_not_physics():
     assert not same_physics(a, with_updates(a, {"rod.diameter": "0.6 mm"}))
 
 
-def test_reference_for_takes_the_finest_mesh_of_a_point():
+def test_reference_for_takes_the_finest_settled_run_of_a_point():
+    import dataclasses
+
     scene = builtin_scene("light-angle")
     points = load_points()
     same = [p for p in points if same_physics(p.scene, scene)]
     ref = reference_for(scene, points)
-    assert ref is not None and ref.hex == max(p.hex for p in same)
+    assert ref is not None and ref.settled
+    assert ref.hex == max(p.hex for p in same if p.settled)
+    # a finer run that did not settle is not taken over a settled one ...
+    finer = dataclasses.replace(ref, hex=10 * ref.hex, settled=False)
+    assert reference_for(scene, points + [finer]) is ref
+    # ... unless no run of the point settled
+    assert reference_for(scene, [finer]) is finer
     assert reference_for(with_updates(scene, {"light.angle": "45 deg"}), points) is None
 
 

@@ -6,7 +6,8 @@ A settled 3D point of the paper's 13 mm rod costs hours on 2 cores (README,
 steady velocity, whether it settled and whether it is mesh-converged, date and
 command) and matches them to its cases by the physics of the scene (rod,
 damping, ground, stimulus, pushes; not the numerical settings). Where several
-meshes were run for one point, the one with the most elements is the reference.
+meshes were run for one point, the settled run with the most elements is the
+reference (a finer run caught before it settled is listed, not used).
 """
 
 from __future__ import annotations
@@ -118,7 +119,8 @@ def same_physics(a: Scene, b: Scene, rtol: float = 1e-9) -> bool:
 
 
 def reference_for(scene: Scene, points: list[ReferencePoint] | None = None):
-    """The stored 3D point of this scene's physics on the finest mesh run, or None."""
+    """The stored 3D point of this scene's physics: the settled run on the finest
+    mesh, else (none settled) the finest run; None if there is none."""
     points = load_points() if points is None else points
     matches = [p for p in points if same_physics(p.scene, scene)]
-    return max(matches, key=lambda p: p.hex) if matches else None
+    return max(matches, key=lambda p: (p.settled, p.hex)) if matches else None
