@@ -155,8 +155,9 @@ def polygon_section(n_around: int) -> tuple[float, float]:
     centre; the bilinear quads tile the polygon exactly).  What it does to a result:
     the rod's bending stiffness per weight, E I / (rho g A), is short by the ratio of
     the two, 2.5% / 1.1% / 0.6% at 16 / 24 / 32 around; the light-angle velocity goes
-    as (E / rho g)^2.3 (README, "fem3d"), so that alone puts the coarse / medium / fine
-    meshes ~6 / 2.6 / 1.5% slow."""
+    as (E / rho g)^2.3 (README, "fem3d"), so that alone would put the coarse / medium /
+    fine meshes ~6 / 2.6 / 1.5% slow (the hexes' own bending error offsets part of it
+    on the coarsest meshes: benchmarks.cantilever_ratio)."""
     a = 2.0 * math.pi / n_around
     area = n_around * math.sin(a) / (2.0 * math.pi)
     inertia = n_around * math.sin(a) * (2.0 + math.cos(a)) / (6.0 * math.pi)
