@@ -42,7 +42,8 @@ from rodmodel.simulation import SimulationError
 from rodmodel.scene import Scene, SceneError, ground_frame
 
 __all__ = ["Fem3dResult", "Fem3dError", "build_model", "simulate", "check_supported",
-           "settings", "write_run", "lab_mesh", "transfer_state", "export_state"]
+           "settings", "write_run", "lab_mesh", "transfer_state", "export_state",
+           "checkpoint_mesh"]
 
 _POWER_KEYS = ("stimulus", "viscous", "contact", "push")
 
@@ -218,6 +219,23 @@ def _checkpoint_path(source) -> Path:
     return path / "checkpoint.npz" if path.is_dir() else path
 
 
+def checkpoint_mesh(source, d: dict | None = None) -> str:
+    """The mesh (preset or AROUNDxRINGSxLAYERS) of a 3D run's checkpoint or state
+    file (``source``: its directory or the file; ``d``: its arrays, if read)."""
+    ck = _checkpoint_path(source)
+    if d is None:
+        with np.load(ck, allow_pickle=False) as f:
+            d = {k: f[k] for k in f.files if k == "mesh"}
+    if "mesh" in d:
+        return str(d["mesh"])
+    # checkpoints before 2026-12-13 name no mesh: the run's summary does
+    summary = ck.parent / "summary.json"
+    if not summary.exists():
+        raise SceneError(f"start_from: {ck} does not say its mesh and there is no "
+                         f"{summary} beside it; rerun the source with this version")
+    return str(json.loads(summary.read_text())["mesh"])
+
+
 def transfer_state(source, scene: Scene, model):
     """The state of another 3D run of ``scene``'s rod, on any mesh, carried onto
     ``model``'s mesh: ``(DynState, info)``.
@@ -247,14 +265,7 @@ def transfer_state(source, scene: Scene, model):
         raise SceneError(f"start_from: no checkpoint at {ck}; give the directory of a 3D "
                          "run (stimroll fem ... --out DIR) or its checkpoint.npz")
     d = dict(np.load(ck, allow_pickle=False))
-    if "mesh" in d:
-        src_mesh = str(d["mesh"])
-    else:  # checkpoints before 2026-12-13 name no mesh: the run's summary does
-        summary = ck.parent / "summary.json"
-        if not summary.exists():
-            raise SceneError(f"start_from: {ck} does not say its mesh and there is no "
-                             f"{summary} beside it; rerun the source with this version")
-        src_mesh = str(json.loads(summary.read_text())["mesh"])
+    src_mesh = checkpoint_mesh(ck, d)
     for key, ours in (("rod_length", scene.rod.length), ("rod_radius", scene.rod.radius)):
         if key in d and not math.isclose(float(d[key]), ours, rel_tol=1e-9):
             raise SceneError(f"start_from: the source run's {key} is {float(d[key]):.6g} m, "

@@ -90,14 +90,12 @@ def steady_shapes(scene: Scene, state, n_elements: int = 64, points: int = 11) -
     ``n_elements``): along the arc length, each section's centre height above the
     ground and the local curvature, plus chord, spin and CM speed. Where two steady
     velocities differ, this says whether the rods lie differently on the ground."""
-    from fem3d.simulate import _checkpoint_path, build_model, transfer_state
+    from fem3d.simulate import build_model, checkpoint_mesh, transfer_state
     from rodmodel.measures import local_curvature
     from rodmodel.scene import ground_frame, with_updates
     from rodmodel.steady import solve_steady
 
-    with np.load(_checkpoint_path(state)) as ck:  # the state's own mesh: no interpolation
-        mesh = str(ck["mesh"]) if "mesh" in ck.files else None
-    model, _ = build_model(scene, mesh)
+    model, _ = build_model(scene, checkpoint_mesh(state))  # its own mesh: no interpolation
     st, _ = transfer_state(state, scene, model)
     c3 = model.centreline(st.u)
     v_cm = model.node_mass @ st.v.reshape(-1, 3) / model.node_mass.sum()
