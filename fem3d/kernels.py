@@ -58,6 +58,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
+from rodmodel.stimulus import eigenstretch  # noqa: E402
 import skfem  # noqa: E402
 from skfem.quadrature import get_quadrature  # noqa: E402
 from skfem.refdom import RefHex  # noqa: E402
@@ -256,18 +257,18 @@ def deformation_gradient(q, B):
 
 def stimulus_stretch(eps, nu_s):
     """Stimulus (eigen)stretch F_s (..., 3, 3) = I + eps (D D - nu_s (I - D D)),
-    D = e_x, from eps (...) (dimensionless) and nu_s (-)."""
-    eps = jnp.asarray(eps)
-    diag = jnp.stack([1.0 + eps, 1.0 - nu_s * eps, 1.0 - nu_s * eps], axis=-1)
+    D = e_x, from eps (...) (dimensionless) and nu_s (-)
+    (:func:`rodmodel.stimulus.eigenstretch`, which the rod model's finite section law
+    reads too)."""
+    lam_a, lam_t, _ = eigenstretch(jnp.asarray(eps), nu_s)
+    diag = jnp.stack([lam_a, lam_t, lam_t], axis=-1)
     return diag[..., :, None] * jnp.eye(3)
 
 
 def _stimulus_inverse(eps, nu_s):
     """diag(F_s^-1) (..., 3) and J_s = det F_s (...)."""
-    eps = jnp.asarray(eps)
-    inv = jnp.stack([1.0 / (1.0 + eps), 1.0 / (1.0 - nu_s * eps),
-                     1.0 / (1.0 - nu_s * eps)], axis=-1)
-    return inv, (1.0 + eps) * (1.0 - nu_s * eps) ** 2
+    lam_a, lam_t, J_s = eigenstretch(jnp.asarray(eps), nu_s)
+    return jnp.stack([1.0 / lam_a, 1.0 / lam_t, 1.0 / lam_t], axis=-1), J_s
 
 
 def strain_energy_density(F, eps, mat: Material, Je_bar=None):

@@ -11,7 +11,12 @@ the rate of the total strain:
 
     n = S (sigma - sigma*) + beta S dsigma/dt,   m = B (kappa - kappa*) + beta B dkappa/dt
 
-S = diag(k G A, k G A, E A), B = diag(E I, E I, G J). The internal forces and couples
+S = diag(k G A, k G A, E A), B = diag(E I, E I, G J). With
+`rod_model.section_law = "finite"` the stretch and bending parts of S and B and the
+load-free strains (sigma*_3, kappa*) are instead the 3D model's multiplicative law
+reduced to each section (`stimulus.finite_section`): stiffer where the material is
+contracted, and state dependent as the rod turns under the light; shear and twist
+keep the linear law. The internal forces and couples
 are the virtual work of these stresses, -(d strain / d config)^T l0 (n, m), obtained
 with one JVP (strain rates) and one VJP (the transpose) of the strain map; the
 eigenstrain (sigma*, kappa*) enters as a given field, not through the variation, which
@@ -36,7 +41,8 @@ import numpy as np
 from . import rotations as rot
 from .contact import ground_contact, penalty_foundation, section_factors
 from .scene import Scene, ground_frame
-from .stimulus import SectionTable, SourceArrays, section_eigenstrain, section_table, source_arrays
+from .stimulus import (DiskRule, SectionTable, SourceArrays, disk_rule, finite_section,
+                       section_eigenstrain, section_table, source_arrays)
 
 jax.config.update("jax_enable_x64", True)
 
@@ -54,6 +60,7 @@ class RodParams(eqx.Module):
     has_damping: bool = eqx.field(static=True)
     has_lag: bool = eqx.field(static=True)
     n_push: int = eqx.field(static=True)
+    finite_law: bool = eqx.field(static=True)
 
     l0: jax.Array
     radius: jax.Array
@@ -79,6 +86,11 @@ class RodParams(eqx.Module):
     table_z: jax.Array
     table_m: jax.Array
     table_c: jax.Array
+    youngs: jax.Array  # E (Pa), for the finite section law
+    nu_s: jax.Array  # stimulus Poisson ratio
+    rule_x: jax.Array  # (J,) disk rule of the finite section law (stimulus.DiskRule)
+    rule_y: jax.Array
+    rule_w: jax.Array
     push_start: jax.Array  # (P,)
     push_end: jax.Array
     push_accel: jax.Array  # (P, 3) lab
@@ -96,6 +108,9 @@ class RodParams(eqx.Module):
 
     def table(self) -> SectionTable:
         return SectionTable(self.table_z, self.table_m, self.table_c)
+
+    def rule(self) -> DiskRule:
+        return DiskRule(self.rule_x, self.rule_y, self.rule_w)
 
 
 def reference_time(scene: Scene) -> float:
@@ -132,6 +147,7 @@ def make_params(scene: Scene) -> RodParams:
     lit = mask_fraction(s_edges[:-1], s_edges[1:], src.mask) if src.count else np.zeros((0, N))
     z_max = max([d / r.radius for d in src.depth], default=1.0)
     table = section_table(z_max)
+    rule = disk_rule()
     push_acc = []
     for p in scene.push:
         dv = p.delta_v[0] * ex + p.delta_v[1] * ey + p.delta_v[2] * n
@@ -141,7 +157,7 @@ def make_params(scene: Scene) -> RodParams:
         n=N, n_sources=src.count, has_ground=scene.ground.enabled,
         has_friction=scene.ground.enabled and scene.ground.friction > 0,
         has_damping=scene.damping.time > 0, has_lag=r.response_time > 0,
-        n_push=len(scene.push),
+        n_push=len(scene.push), finite_law=m.section_law == "finite" and src.count > 0,
         l0=f(l0), radius=f(r.radius),
         S=f([k_shear * G * A, k_shear * G * A, E * A]),
         B=f([E * I, E * I, G * 2 * I]),
@@ -153,7 +169,8 @@ def make_params(scene: Scene) -> RodParams:
         src_direction=f(src.direction), src_amplitude=f(src.amplitude),
         src_depth=f(src.depth), src_lit=f(lit), src_schedule_t=f(src.schedule_t),
         src_schedule_f=f(src.schedule_f), table_z=f(table.z), table_m=f(table.mean),
-        table_c=f(table.curvature),
+        table_c=f(table.curvature), youngs=f(E), nu_s=f(r.stimulus_poisson_ratio),
+        rule_x=f(rule.x), rule_y=f(rule.y), rule_w=f(rule.w),
         push_start=f([p.start for p in scene.push]),
         push_end=f([p.start + p.duration for p in scene.push]),
         push_accel=f(np.array(push_acc).reshape(-1, 3)),
@@ -219,6 +236,34 @@ def eigenstrain_field(t, R, p: RodParams):
     return mean, kstar
 
 
+def section_law(t, R, p: RodParams):
+    """The stimulus's action on each element: (mean axial eps* (N,), kappa* body (N,3),
+    stiff), stiff None for the linear law (S, B fixed) or, for the finite law, the
+    stretch stiffness (N,) (N) and bending stiffness (N, 2, 2) (N m^2) of each element
+    under the current field."""
+    if not p.finite_law:
+        mean, kstar = eigenstrain_field(t, R, p)
+        return mean, kstar, None
+    mean, kstar, axial, bending = finite_section(R, t, p.sources(), p.src_lit, p.radius,
+                                                 p.nu_s, p.rule(), jnp)
+    return mean, kstar, (p.youngs * axial, p.youngs * bending)
+
+
+def section_stresses(sig, kap, stiff, p: RodParams):
+    """The stress resultants (n (N,3), m (N-1,3), body) of strain measures (sig, kap) of
+    the shapes of `strains`: S sig and B kap, or with the finite law's stiff the
+    element's stretch and bending stiffness (the bending averaged to the interior
+    nodes where kappa lives); shear and twist are linear in both."""
+    if stiff is None:
+        return p.S * sig, p.B * kap
+    axial, bending = stiff
+    n = jnp.concatenate([p.S[:2] * sig[:, :2], (axial * sig[:, 2])[:, None]], axis=-1)
+    b_node = 0.5 * (bending[:-1] + bending[1:])
+    m = jnp.concatenate([jnp.einsum("nab,nb->na", b_node, kap[:, :2]),
+                         p.B[2] * kap[:, 2:]], axis=-1)
+    return n, m
+
+
 def lagged_eigenstrain(y, p: RodParams):
     """The material's own eigenstrain (response time tau_r), from the SI state y:
     (mean axial eps* (N,), kappa* body (N,3))."""
@@ -233,8 +278,9 @@ def elastic_strains(sig, kap, mean_eps, kstar):
     return sig.at[:, 2].add(-mean_eps), kap - 0.5 * (kstar[:-1] + kstar[1:])
 
 
-def internal_loads(x, v, q, w, mean_eps, kstar, p: RodParams):
-    """Elastic + viscous nodal forces (N+1,3) lab and element couples (N,3) body."""
+def internal_loads(x, v, q, w, mean_eps, kstar, p: RodParams, stiff=None):
+    """Elastic + viscous nodal forces (N+1,3) lab and element couples (N,3) body
+    (stiff: see `section_law`)."""
     zero = jnp.zeros((p.n, 3))
     fn = lambda xx, ph: strains(xx, q, ph, p)  # noqa: E731
     if p.has_damping:
@@ -243,8 +289,8 @@ def internal_loads(x, v, q, w, mean_eps, kstar, p: RodParams):
         sig, kap = fn(x, zero)
         dsig, dkap = jnp.zeros_like(sig), jnp.zeros_like(kap)
     sig_e, kap_e = elastic_strains(sig, kap, mean_eps, kstar)
-    n_stress = p.S * (sig_e + p.beta * dsig)
-    m_stress = p.B * (kap_e + p.beta * dkap)
+    n_stress, m_stress = section_stresses(sig_e + p.beta * dsig, kap_e + p.beta * dkap,
+                                          stiff, p)
     _, vjp = jax.vjp(fn, x, zero)
     gx, gphi = vjp((p.l0 * n_stress, p.l0 * m_stress))
     return -gx, -gphi
@@ -267,10 +313,10 @@ def vector_field(t_s, y_s, p: RodParams):
     qn = rot.normalize(q_raw)
     R = rot.to_matrix(qn)
 
-    mean_f, kstar_f = eigenstrain_field(t, R, p)
+    mean_f, kstar_f, stiff = section_law(t, R, p)
     mean, kstar = lagged_eigenstrain(y, p) if p.has_lag else (mean_f, kstar_f)
 
-    force, couple = internal_loads(x, v, qn, w, mean, kstar, p)
+    force, couple = internal_loads(x, v, qn, w, mean, kstar, p, stiff)
     force = force + p.node_mass[:, None] * (p.gravity + push_acceleration(t, p))
     if p.has_ground:
         fc, cc = ground_contact(x, v, R, w, p)
@@ -299,14 +345,17 @@ def energies(t, y_s, p: RodParams):
     x, v, q, w = y[:, X], y[:, V], rot.normalize(y[:N, Q]), y[:N, W]
     kin = 0.5 * jnp.sum(p.node_mass * jnp.sum(v**2, -1)) + 0.5 * jnp.sum(p.body_inertia * w**2)
     sig, kap = strains(x, q, jnp.zeros((N, 3)), p)
+    mean, kstar, stiff = section_law(t, rot.to_matrix(q), p)
     if p.has_lag:  # the material's own (lagged) eigenstrain
         mean, kstar = lagged_eigenstrain(y, p)
-    else:
-        mean, kstar = eigenstrain_field(t, rot.to_matrix(q), p)
-    sig, kap = elastic_strains(sig, kap, mean, kstar)
-    ela = 0.5 * p.l0 * (jnp.sum(p.S * sig**2) + jnp.sum(p.B * kap**2))
+    ela = _elastic_energy(*elastic_strains(sig, kap, mean, kstar), stiff, p)
     grav = -jnp.sum(p.node_mass * (x @ p.gravity))
     return kin, ela, grav
+
+
+def _elastic_energy(sig_e, kap_e, stiff, p: RodParams):
+    n, m = section_stresses(sig_e, kap_e, stiff, p)
+    return 0.5 * p.l0 * (jnp.sum(n * sig_e) + jnp.sum(m * kap_e))
 
 
 def power_budget(t, y_s, p: RodParams):
@@ -332,18 +381,26 @@ def power_budget(t, y_s, p: RodParams):
 
     if p.has_lag:  # the material's lagged eigenstrain is a state with its own rate
         mean, kstar = lagged_eigenstrain(y, p)
-        mean_f, kstar_f = eigenstrain_field(t, rot.to_matrix(qn), p)
+        mean_f, kstar_f, stiff = section_law(t, rot.to_matrix(qn), p)  # linear: stiff None
         dmean = (mean_f - mean) / p.tau_r
         dkstar = (kstar_f - kstar).at[:, 2].set(0.0) / p.tau_r
-    else:  # the field moves with time (schedule) and through the turning material
-        star = lambda tt, phi: eigenstrain_field(  # noqa: E731
-            tt, rot.to_matrix(rot.multiply(qn, rot.small_rotation(phi))), p)
-        (mean, kstar), (dmean, dkstar) = jax.jvp(star, (t, zero), (jnp.ones_like(t), w))
-    # the elastic stresses against the rate of the eigenstrain, in the same layout
-    sig_e, kap_e = elastic_strains(sig, kap, mean, kstar)
-    rate_sig, rate_kap = elastic_strains(jnp.zeros_like(sig), jnp.zeros_like(kap), dmean, dkstar)
-    stimulus = p.l0 * (jnp.sum(p.S * sig_e * rate_sig) + jnp.sum(p.B * kap_e * rate_kap))
-    viscous = p.beta * p.l0 * (jnp.sum(p.S * dsig**2) + jnp.sum(p.B * dkap**2)) \
+        # the elastic stresses against the rate of the eigenstrain, in the same layout
+        sig_e, kap_e = elastic_strains(sig, kap, mean, kstar)
+        rate_sig, rate_kap = elastic_strains(jnp.zeros_like(sig), jnp.zeros_like(kap),
+                                             dmean, dkstar)
+        stimulus = p.l0 * (jnp.sum(p.S * sig_e * rate_sig) + jnp.sum(p.B * kap_e * rate_kap))
+    else:
+        # the field moves with time (schedule) and through the turning material: its
+        # power is the elastic energy's rate at fixed strains (with the finite law the
+        # stiffness it changes is part of it)
+        def field_energy(tt, phi):
+            mean, kstar, stiff = section_law(
+                tt, rot.to_matrix(rot.multiply(qn, rot.small_rotation(phi))), p)
+            return _elastic_energy(*elastic_strains(sig, kap, mean, kstar), stiff, p)
+
+        stimulus = jax.jvp(field_energy, (t, zero), (jnp.ones_like(t), w))[1]
+        stiff = section_law(t, rot.to_matrix(qn), p)[2]
+    viscous = p.beta * 2.0 * _elastic_energy(dsig, dkap, stiff, p) \
         if p.has_damping else jnp.zeros(())
     contact = jnp.zeros(())
     if p.has_ground:

@@ -167,8 +167,14 @@ class Run:
 
 @dataclass(frozen=True)
 class RodModelSettings:
-    """Numerical settings of the reduced-order rod model (not physics)."""
+    """Settings of the reduced-order rod model: its numerics and its section law."""
 
+    section_law: str = field(default="linear", metadata=dict(
+        doc="how the eigenstrain loads a cross-section: 'linear' (the paper's eq. 2, "
+            "default: stiffness of the unstimulated material, load-free strains from the "
+            "disk integrals) or 'finite' (the 3D model's multiplicative law reduced to "
+            "the section: the contracted, lit material is stiffer per reference strain, "
+            "x1.35 in bending at alpha_t0 = -0.19; needs rod.response_time = 0)"))
     n_elements: int = field(default=20, metadata=dict(doc="rod elements along the length"))
     integrator: str = field(default="ros34pw2", metadata=dict(
         doc="'ros34pw2' (default: Rosenbrock-W, one Jacobian per step; ~4.5x faster on "
@@ -246,6 +252,7 @@ _LIST_SECTIONS = {"stimulus": Source, "push": Push}
 _KINDS = ("light", "heat")
 _INTEGRATORS = ("kvaerno3", "kvaerno5", "implicit_euler", "ros34pw2")
 _ROOT_FINDERS = ("chord", "newton", "verychord")
+_SECTION_LAWS = ("linear", "finite")
 
 
 # --------------------------------------------------------------------------- validation
@@ -281,6 +288,12 @@ def _validate_scene(s: Scene) -> None:
                          f"got {m.n_elements!r}")
     if m.newton not in _ROOT_FINDERS:
         raise SceneError(f"rod_model.newton: must be one of {_ROOT_FINDERS}, got {m.newton!r}")
+    if m.section_law not in _SECTION_LAWS:
+        raise SceneError(f"rod_model.section_law: must be one of {_SECTION_LAWS}, "
+                         f"got {m.section_law!r}")
+    if m.section_law == "finite" and s.rod.response_time > 0:
+        raise SceneError("rod_model.section_law: 'finite' needs the instantaneous field "
+                         "(rod.response_time = 0); use 'linear' with a response time")
     if m.integrator not in _INTEGRATORS:
         raise SceneError(f"rod_model.integrator: must be one of {_INTEGRATORS}, "
                          f"got {m.integrator!r}")

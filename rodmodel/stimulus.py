@@ -29,6 +29,15 @@ with z = d |u_perp| / R. kappa* here is the curvature vector pointing to the cen
 curvature: with contraction (eps_k < 0) on the lit side the rod turns concave toward
 the light. m and c are 1D chord integrals, evaluated once per scene on a table.
 
+Finite eigenstrain (`finite_section`): the 3D model's law is multiplicative,
+F = F_e F_s with the eigenstretch F_s = diag(lambda_a, lambda_t, lambda_t),
+lambda_a = 1 + eps*, lambda_t = 1 - nu_s eps* (`eigenstretch`), and energy
+J_s psi(F_e). Linearised in the elastic strain but exact in eps*, a fibre's nominal
+axial stress is E (J_s / lambda_a^2) (lambda - lambda_a) and its lever arm about the
+section centre lambda_t q: where the rod is lit at alpha_t0 = -0.19 the material is
+~1.5x stiffer per reference strain than the linear law says. `finite_section`
+integrates that over the disk; at small eps* it is the linear reduction above.
+
 This module imports no JAX; array functions take an `xp` namespace (numpy or jax.numpy).
 """
 
@@ -44,7 +53,7 @@ from .scene import Scene, effective_depth, source_direction
 __all__ = [
     "section_factors", "SectionTable", "section_table", "disk_depth",
     "SourceArrays", "source_arrays", "schedule_factor", "mask_fraction",
-    "point_eigenstrain",
+    "point_eigenstrain", "eigenstretch", "disk_rule", "finite_section",
 ]
 
 
@@ -221,3 +230,98 @@ def section_eigenstrain(frames, t, src: SourceArrays, lit, table: SectionTable, 
         mean = mean + e * m
         curv = curv - (e * c / radius)[:, None] * g
     return mean, curv
+
+
+# --------------------------------------------------------------------------- finite eigenstrain
+def eigenstretch(eps, nu_s):
+    """Principal stretches of the eigenstrain tensor eps (D D - nu_s (I - D D)) taken as
+    the stretch F_s = I + that tensor (the 3D model's multiplicative split): axial
+    lambda_a = 1 + eps, transverse lambda_t = 1 - nu_s eps, and J_s = det F_s, each of
+    eps's shape. Both models take F_s from here."""
+    lam_a = 1.0 + eps
+    lam_t = 1.0 - nu_s * eps
+    return lam_a, lam_t, lam_a * lam_t**2
+
+
+@dataclass(frozen=True)
+class DiskRule:
+    """A product rule on the unit disk in coordinates aligned with a source: x = sin(phi)
+    across the ray (Gauss-Legendre in phi, weight cos(phi)) and y = cos(phi) eta along it
+    (Gauss-Legendre in eta), so that the depth h - y of the exponential profile is
+    smooth in both. Weights sum to pi."""
+
+    x: np.ndarray  # (J,) across the ray
+    y: np.ndarray  # (J,) along the ray (toward the source)
+    w: np.ndarray  # (J,)
+
+
+def disk_rule(n_phi: int = 12, n_eta: int = 10) -> DiskRule:
+    """`DiskRule` with n_phi x n_eta points (the defaults reproduce the linear law's
+    reduction to ~1e-6 for z >= 0.3, tests/test_stimulus.py)."""
+    a, wa = np.polynomial.legendre.leggauss(n_phi)
+    b, wb = np.polynomial.legendre.leggauss(n_eta)
+    phi = 0.5 * math.pi * a
+    h = np.cos(phi)
+    x = np.repeat(np.sin(phi), n_eta)
+    y = np.outer(h, b).ravel()
+    # dA = dx dy = (cos(phi) dphi) (h deta)
+    w = np.outer(0.5 * math.pi * wa * h * h, wb).ravel()
+    return DiskRule(x, y, w)
+
+
+def finite_section(frames, t, src: SourceArrays, lit, radius, nu_s, rule: DiskRule,
+                   xp=np):
+    """The 3D model's finite-eigenstrain law reduced to each rod element's section.
+
+    frames: (N, 3, 3) element frames (columns d1, d2, d3, lab components); lit: (K, N);
+    t: time (s); radius (m); nu_s: stimulus Poisson ratio; rule: points on the disk,
+    aligned with the first source's ray in each section.
+
+    A fibre at reference offset q (body components) sits at lambda_t q; with the
+    section strains s = (kappa_1, kappa_2, sigma_3) its stretch is
+    1 + b(q).s, b = (lambda_t q_2, -lambda_t q_1, 1), its nominal stress
+    E w (b.s - eps*), w = J_s / lambda_a^2, so the section's loads (m_1, m_2, n_3) are
+    K s - f with K = E int w b b^T dA, f = E int w eps* b dA. Returns, per element,
+
+      mean (N,)        sigma_3 of the load-free section (the linear law's <eps*>),
+      kstar (N, 3)     its curvature (kappa_1, kappa_2, 0), 1/m (the linear law's kappa*),
+      axial (N,)       K_33 / E: the stretch stiffness over E (m^2; A when eps* = 0),
+      bending (N, 2, 2)  the Schur complement K_bb - K_b3 K_3b / K_33 over E (m^4;
+                       I 1 when eps* = 0): the bending stiffness with the stretch at
+                       its own equilibrium (the rod is nearly inextensible, so the
+                       stiffness centroid's shift off the axis costs no stretch energy).
+
+    Relative to the linear law the loads are then m = E bending (kappa - kstar),
+    n_3 = E axial (sigma_3 - mean) up to the coupling of the stretch to the bending about
+    the shifted centroid, which is left out (its stretch is below 1e-2 of the bending
+    strain R kappa here)."""
+    n = frames.shape[0]
+    if src.count == 0:
+        return (xp.zeros(n), xp.zeros((n, 3)), xp.full(n, math.pi * radius**2),
+                xp.broadcast_to(math.pi * radius**4 / 4 * xp.eye(2), (n, 2, 2)))
+    amp = src.amplitude * schedule_factor(src, t, xp)
+    ub = [xp.einsum("nij,i->nj", frames, src.direction[k]) for k in range(src.count)]
+    # the rule's frame: the first source's in-plane direction g and its normal e
+    u0 = ub[0][:, :2]
+    ob0 = xp.sqrt(xp.maximum(xp.sum(u0**2, axis=-1), 1e-24))
+    g0 = u0 / ob0[:, None]
+    e0 = xp.stack([g0[:, 1], -g0[:, 0]], axis=-1)
+    q = radius * (rule.x[None, :, None] * e0[:, None, :]
+                  + rule.y[None, :, None] * g0[:, None, :])  # (N, J, 2)
+    q3 = xp.concatenate([q, xp.zeros(q.shape[:2] + (1,))], axis=-1)
+    eps = xp.zeros(q.shape[:2])
+    for k in range(src.count):
+        u_perp = ub[k][:, :2]
+        ob = xp.sqrt(xp.maximum(xp.sum(u_perp**2, axis=-1), 1e-24))
+        g = xp.concatenate([u_perp / ob[:, None], xp.zeros((n, 1))], axis=-1)
+        xi = disk_depth(q3, g[:, None, :], ob[:, None], radius, xp)
+        eps = eps + (amp[k] * lit[k])[:, None] * xp.exp(-xi / src.depth[k])
+    lam_a, lam_t, J_s = eigenstretch(eps, nu_s)
+    wq = rule.w[None, :] * radius**2 * J_s / lam_a**2  # (N, J): weight x dA
+    b = xp.stack([lam_t * q[..., 1], -lam_t * q[..., 0], xp.ones_like(eps)], axis=-1)
+    K = xp.einsum("nj,nja,njb->nab", wq, b, b)
+    f = xp.einsum("nj,nj,nja->na", wq, eps, b)
+    s = xp.linalg.solve(K, f[..., None])[..., 0]
+    bending = K[:, :2, :2] - K[:, :2, 2:3] * K[:, 2:3, :2] / K[:, 2:3, 2:3]
+    kstar = xp.concatenate([s[:, :2], xp.zeros((n, 1))], axis=-1)
+    return s[:, 2], kstar, K[:, 2, 2], bending

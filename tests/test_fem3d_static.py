@@ -83,3 +83,44 @@ def test_newton_reports_the_failing_load_step():
     with pytest.raises(ConvergenceError, match=r"load step 2/2.*lam=1"):
         newton(assemble, lambda lam: np.array([1.5 * lam]), np.zeros(1), None,
                np.array([], dtype=int), load_steps=2, max_iter=8)
+
+
+def test_finite_section_law_gives_the_stiffness_of_the_eigenstrained_3d_rod():
+    """Cross-model: the rod model's finite section law (`rodmodel.stimulus.finite_section`)
+    against the 3D hyperelastic law. A cantilever under gravity, its material contracted
+    by the paper's exponential profile lit from above and from below (alpha = -0.19
+    each: no eigen-curvature, the surface ~1.5x stiffer per reference strain). Beam
+    theory on the shortened rod with the section law's bending stiffness B predicts the
+    tip deflection over the unstimulated one, (1 + sigma*)^2 E I / B. Measured (3D
+    coarse / medium): 0.3812 / 0.3790, finite law 0.3657 (+4.2% / +3.6%: its plane
+    sections with local lever arms lambda_t q; +1.9% at -0.1, +0.9% at -0.05), linear
+    law 0.6595 (the unstimulated stiffness)."""
+    from rodmodel.stimulus import SourceArrays, disk_depth, disk_rule, finite_section
+
+    amp, nu, nu_s = -0.19, 0.45, 0.5
+    mesh = cylinder_mesh(L, R, "coarse")
+    model = ElasticModel(mesh, kn.material(E, nu, nu_s=nu_s))
+    xq = kn.quadrature_points(model.geometry_np)
+    off = np.stack([np.zeros_like(xq[..., 1]), xq[..., 1], xq[..., 2]], -1).reshape(-1, 3)
+    eps = sum(amp * np.exp(-disk_depth(off, np.array([0.0, 0.0, s]), 1.0, R) / R)
+              for s in (1.0, -1.0)).reshape(xq.shape[:-1])
+    f = kn.gravity_load(mesh, RHO, [0.0, 0.0, -G])
+    tip = 3 * np.unique(mesh.facets[:, mesh.boundaries["right"]]) + 2
+    fixed = clamped_dofs(mesh, "left")
+    w0 = model.solve(fixed, f).u[tip].mean()
+    w_eps = model.solve(fixed, None, eps, load_steps=2).u[tip].mean()
+    w = model.solve(fixed, f, eps, load_steps=2).u[tip].mean()
+    assert abs(w_eps) < 1e-6 * abs(w0)  # symmetric field: no bending of its own
+    ratio_3d = (w - w_eps) / w0
+
+    # the same field on the rod's section: rays along +-d2, bending in the d2 direction
+    src = SourceArrays(np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]]), np.full(2, amp),
+                       np.full(2, R), np.zeros((2, 2)), np.zeros((2, 1)), np.ones((2, 1)))
+    mean, kstar, _, bending = finite_section(np.eye(3)[None], 0.0, src, np.ones((2, 1)), R,
+                                             nu_s, disk_rule())
+    I = math.pi * R**4 / 4
+    assert np.abs(kstar).max() < 1e-9 / R
+    ratio_finite = (1 + mean[0]) ** 2 * I / bending[0, 0, 0]
+    ratio_linear = (1 + mean[0]) ** 2
+    assert ratio_3d == pytest.approx(ratio_finite, rel=0.05)
+    assert ratio_linear / ratio_3d > 1.5  # the linear law misses it by far

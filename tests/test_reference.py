@@ -3,7 +3,6 @@
 import math
 
 import numpy as np
-
 import pytest
 
 from rodmodel.scene import SceneError, builtin_scene, with_updates
@@ -44,6 +43,10 @@ def test_reference_for_takes_the_finest_settled_run_of_a_point():
     # ... unless no run of the point settled
     assert reference_for(scene, [finer]) is finer
     assert reference_for(with_updates(scene, {"light.angle": "45 deg"}), points) is None
+    # the value held against the rod model: the extrapolated mesh limit where stored
+    assert ref.velocity == (ref.extrapolated_velocity if math.isfinite(ref.extrapolated_velocity)
+                            else ref.steady_velocity)
+    assert dataclasses.replace(ref, extrapolated_velocity=math.nan).velocity == ref.steady_velocity
 
 
 @pytest.mark.parametrize("text, field", [
@@ -59,6 +62,9 @@ def test_reference_for_takes_the_finest_settled_run_of_a_point():
     ('scene = "light-angle"\nset = { "rod.colour" = 1 }\nmesh = "coarse"\nhex = 1\n'
      'steady_velocity = "1 mm/s"\nsettled = true\nmesh_converged = false\ndate = "d"\n'
      'command = "c"', "rod.colour"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\n'
+     'steady_velocity = "1 mm/s"\nextrapolated_velocity = "-1 mm/s"\nsettled = true\n'
+     'mesh_converged = false\ndate = "d"\ncommand = "c"', "extrapolated_velocity"),
 ])
 def test_a_bad_point_is_refused_by_field(tmp_path, text, field):
     path = tmp_path / "ref.toml"

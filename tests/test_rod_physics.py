@@ -139,17 +139,20 @@ def test_energy_is_conserved_without_damping_friction_or_stimulus():
     assert np.ptp(E[after]) / E[after].mean() < 0.02
 
 
-@pytest.mark.parametrize("response_time", [0.0, 0.05])
-def test_power_budget_closes(response_time):
+@pytest.mark.parametrize("response_time, law", [(0.0, "linear"), (0.05, "linear"),
+                                                (0.0, "finite")])
+def test_power_budget_closes(response_time, law):
     """Rolling under light with damping, friction and (optionally) a response lag: the
     change of kinetic + elastic + gravitational energy equals the time integral of the
     stimulus power minus viscous dissipation plus the ground's power (rod.power_budget,
-    computed independently of the integrator from each recorded state)."""
+    computed independently of the integrator from each recorded state). With the finite
+    section law the stiffness moves with the field, and the stimulus power includes
+    the elastic energy that change puts in."""
     scene = Scene(
         rod=Rod(density=1.1e6, response_time=response_time), damping=Damping(0.08),
         stimulus=(Source(kind="light", elevation=math.radians(60)),),
         run=Run(duration=0.3, output_interval=0.002, stop_when_steady=False),
-        rod_model=RodModelSettings(n_elements=8, rtol=1e-5, atol=1e-7))
+        rod_model=RodModelSettings(n_elements=8, rtol=1e-5, atol=1e-7, section_law=law))
     res = simulate(scene)
     P = res.power()
     E = sum(res.energy().values())

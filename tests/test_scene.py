@@ -33,6 +33,9 @@ def test_units_convert_to_si():
     ({"light.mask": [0.8, 0.2]}, "stimulus[0].mask"),
     ({"rod_model.n_elements": 2}, "rod_model.n_elements"),
     ({"rod_model.integrator": "euler"}, "rod_model.integrator"),
+    ({"rod_model.section_law": "cubic"}, "rod_model.section_law: must be one of"),
+    ({"rod_model.section_law": "finite", "rod.response_time": "0.5 s"},
+     "rod_model.section_law: 'finite' needs"),
     ({"heat.amplitude": -0.1}, "the scene has no heat source"),
 ])
 def test_bad_input_names_the_field(update, fragment):

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from rodmodel.scene import Scene, Source
-from rodmodel.stimulus import (mask_fraction, point_eigenstrain, schedule_factor,
+from rodmodel.stimulus import (SourceArrays, disk_rule, eigenstretch, finite_section,
+                               mask_fraction, point_eigenstrain, schedule_factor,
                                section_eigenstrain, section_factors, section_table,
                                source_arrays)
 
@@ -116,3 +117,49 @@ def test_point_field_derivative_is_finite_on_and_off_the_disk():
     fd = (np.asarray(field(jnp.asarray(pts + 1e-3 * d))) -
           np.asarray(field(jnp.asarray(pts - 1e-3 * d)))) / 2e-3
     assert tangent[0] == pytest.approx(fd[0], rel=1e-6)
+
+
+# ----------------------------------------------------------------- finite section law
+def _sources(amplitude, depth, directions):
+    K = len(directions)
+    return SourceArrays(np.array(directions, float), np.full(K, amplitude), np.full(K, depth),
+                        np.zeros((K, 2)), np.zeros((K, 1)), np.ones((K, 1)))
+
+
+@pytest.mark.parametrize("z", [0.3, 1.0, 3.0])
+def test_finite_section_at_small_eigenstrain_is_the_linear_reduction(z):
+    """As eps* -> 0 the finite law's load-free strains are the disk integrals of the
+    linear law (an independent 1D chord quadrature, finely tabulated) and its
+    stiffnesses those of the unstimulated disk, for an oblique ray."""
+    R = 0.29e-3
+    src = _sources(-1e-7, z * R / 0.6, [[0.0, 0.6, 0.8]])  # |u_perp| = 0.6: z = d 0.6 / R
+    frame = np.eye(3)[None]
+    mean, kstar, axial, bending = finite_section(frame, 0.0, src, np.ones((1, 1)), R, 0.5,
+                                                 disk_rule())
+    m, c = section_eigenstrain(frame, 0.0, src, np.ones((1, 1)),
+                               section_table(4.0, 40001), R)
+    assert mean[0] == pytest.approx(m[0], rel=1e-5)
+    np.testing.assert_allclose(kstar[0], [-c[0, 1], c[0, 0], 0.0], rtol=1e-5,
+                               atol=1e-5 * np.abs(c).max())
+    assert axial[0] == pytest.approx(math.pi * R**2, rel=1e-5)
+    np.testing.assert_allclose(bending[0], math.pi * R**4 / 4 * np.eye(2), rtol=1e-5,
+                               atol=1e-12 * R**4)
+
+
+@pytest.mark.parametrize("nu_s", [0.5, 0.0, -1.0])
+def test_finite_section_of_a_uniform_eigenstrain_is_the_stretched_disk(nu_s):
+    """A uniform field (depth >> R) is stress-free at sigma_3 = eps*, kappa = 0, and the
+    disk it makes (axis lambda_a = 1 + eps*, radius lambda_t R) has, per reference strain,
+    stretch stiffness E A J_s / lambda_a^2 and bending stiffness E I lambda_t^4 / lambda_a
+    (closed form: the natural-configuration beam E (lambda_t^4 I) bent per
+    reference length)."""
+    R, eps = 0.29e-3, -0.19
+    src = _sources(eps, 1e6 * R, [[0.0, 1.0, 0.0]])
+    mean, kstar, axial, bending = finite_section(np.eye(3)[None], 0.0, src, np.ones((1, 1)),
+                                                 R, nu_s, disk_rule())
+    lam_a, lam_t, J_s = eigenstretch(eps, nu_s)
+    assert mean[0] == pytest.approx(eps, rel=1e-5)
+    assert np.abs(kstar[0]).max() < 1e-5 / R  # the field still varies by ~1e-6 across
+    assert axial[0] == pytest.approx(math.pi * R**2 * J_s / lam_a**2, rel=1e-5)
+    np.testing.assert_allclose(bending[0], math.pi * R**4 / 4 * lam_t**4 / lam_a * np.eye(2),
+                               rtol=1e-5, atol=1e-10 * R**4)

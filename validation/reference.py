@@ -23,12 +23,13 @@ from rodmodel.units import to_si
 __all__ = ["ReferencePoint", "load_points", "same_physics", "reference_for", "DEFAULT_PATH"]
 
 DEFAULT_PATH = Path(__file__).with_name("reference_3d.toml")
+_OPTIONAL = {"note", "extrapolated_velocity"}
 
 #: the parts of a scene that set its physics (the rest is numerics and output)
 PHYSICS = ("rod", "damping", "ground", "stimulus", "push")
 
 _KEYS = {"scene", "set", "mesh", "hex", "steady_velocity", "settled", "mesh_converged",
-         "date", "command", "note"}
+         "date", "command", "note", "extrapolated_velocity"}
 
 
 @dataclass(frozen=True)
@@ -46,19 +47,30 @@ class ReferencePoint:
     date: str
     command: str
     note: str
+    # the mesh limit extrapolated from this and coarser settled levels (m/s; nan: none)
+    extrapolated_velocity: float = math.nan
+
+    @property
+    def velocity(self) -> float:
+        """The value to hold the rod model to: the extrapolated mesh limit where the
+        point has one, else the run's own steady velocity (m/s)."""
+        e = self.extrapolated_velocity
+        return e if math.isfinite(e) else self.steady_velocity
 
     def label(self) -> str:
         """How the report names the value's source, e.g. 'medium, settled'."""
         state = "settled" if self.settled else "not settled"
         conv = "mesh-converged" if self.mesh_converged else "not mesh-converged"
-        return f"{self.mesh} ({self.hex} hex), {state}, {conv}"
+        extra = (f"; mesh limit extrapolated from {1e3 * self.steady_velocity:.4g} mm/s "
+                 "on this mesh" if math.isfinite(self.extrapolated_velocity) else "")
+        return f"{self.mesh} ({self.hex} hex), {state}, {conv}{extra}"
 
 
 def _point(d: dict, where: str) -> ReferencePoint:
     unknown = sorted(set(d) - _KEYS)
     if unknown:
         raise SceneError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(_KEYS)}")
-    missing = sorted(_KEYS - set(d) - {"note"})
+    missing = sorted(_KEYS - set(d) - _OPTIONAL)
     if missing:
         raise SceneError(f"{where}: missing {missing}")
     from fem3d.mesh import resolve_mesh
@@ -74,9 +86,15 @@ def _point(d: dict, where: str) -> ReferencePoint:
     for key in ("settled", "mesh_converged"):
         if not isinstance(d[key], bool):
             raise SceneError(f"{where}.{key}: true or false, got {d[key]!r}")
+    extra = math.nan
+    if "extrapolated_velocity" in d:
+        extra = to_si(d["extrapolated_velocity"], "m/s", f"{where}.extrapolated_velocity")
+        if not extra > 0:
+            raise SceneError(f"{where}.extrapolated_velocity: must be > 0, got "
+                             f"{d['extrapolated_velocity']!r}")
     return ReferencePoint(scene, dict(d["set"]), str(d["mesh"]), int(d["hex"]), v,
                           d["settled"], d["mesh_converged"], str(d["date"]),
-                          str(d["command"]), str(d.get("note", "")))
+                          str(d["command"]), str(d.get("note", "")), extra)
 
 
 def load_points(path: Path | str = DEFAULT_PATH) -> list[ReferencePoint]:

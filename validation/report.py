@@ -93,7 +93,7 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
         fem = []
         for s in scenes:
             ref = reference_for(s, points)
-            fem.append((ref.steady_velocity, f"{ref.label()}, stored {ref.date}")
+            fem.append((ref.velocity, f"{ref.label()}, stored {ref.date}")
                        if ref else (math.nan, ""))
     rows = []
     for i, value in enumerate(axis.values):
