@@ -31,6 +31,7 @@ from __future__ import annotations
 import json
 import dataclasses
 import math
+import warnings
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -134,6 +135,30 @@ def check_supported(scene: Scene) -> None:
     if res.n_elements > 60000:
         raise SceneError(f"fem3d.mesh: {scene.fem3d.mesh!r} gives {res.n_elements} elements "
                          "for this rod; the 3D model is limited to 60,000 here")
+    # the layers must follow the rod's curl: the largest eigen-curvature its sources can
+    # give (linear law, any obliquity) over the length, per layer. A layer bent through
+    # more than half a turn cannot represent it (a long lit rod coils: L/D = 250 at the
+    # paper's amplitude curls through 42 rad, 3.2 rad per layer of 16x1x14); through
+    # more than half a radian a hex8 layer misses the arc's chord by > 1%, which a
+    # short run that never curls that far (tests, first milliseconds) may accept
+    from rodmodel.scene import effective_depth
+    from rodmodel.stimulus import section_factors
+
+    ob = np.linspace(0.0, 1.0, 41)
+    k_max = sum(fmax * abs(s.amplitude) * section_factors(
+        effective_depth(s, scene.rod) * ob / scene.rod.radius)[1].max() / scene.rod.radius
+        for s in scene.stimulus)
+    turn = k_max * scene.rod.length / res.n_along
+    if turn > 0.5:
+        need = math.ceil(k_max * scene.rod.length / 0.5)
+        msg = (f"fem3d.mesh: {scene.fem3d.mesh!r} has {res.n_along} layers along this "
+               f"{1e3 * scene.rod.length:g} mm rod, and its stimulus can curl it by "
+               f"{k_max * 1e-3:.3g} /mm: {turn:.2f} rad per layer. Use at least {need} "
+               f"layers, e.g. '{res.n_around}x{res.n_radial}x{need}'")
+        if turn > math.pi:
+            raise SceneError(msg + " (more than half a turn per layer cannot work)")
+        warnings.warn(msg + " (more than 0.5 rad per layer: > 1% chord error once it "
+                      "curls)", stacklevel=2)
 
 
 def _rotation_x(a):

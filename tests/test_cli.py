@@ -106,8 +106,8 @@ def test_validate_writes_the_report(capsys, tmp_path):
 
     ref = reference_for(builtin_scene("light-angle"))
     assert rows[0]["fem3d_source"] == "" and str(rows[0]["fem3d_steady_velocity"]) == "nan"
-    assert rows[1]["fem3d_steady_velocity"] == ref.steady_velocity
+    assert rows[1]["fem3d_steady_velocity"] == ref.velocity  # the mesh limit where stored
     assert ref.mesh in rows[1]["fem3d_source"] and "stored" in rows[1]["fem3d_source"]
     assert rows[1]["rod_vs_fem3d"] == pytest.approx(
-        rows[1]["rod_steady_velocity"] / ref.steady_velocity - 1.0)
+        rows[1]["rod_steady_velocity"] / ref.velocity - 1.0)
     assert (out / "fig11.png").stat().st_size > 0

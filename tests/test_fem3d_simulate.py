@@ -5,7 +5,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from rodmodel.scene import Scene, SceneError, with_updates
+from rodmodel.scene import Scene, SceneError, builtin_scene, with_updates
 
 SETS = {"rod.length": "4 mm", "rod.diameter": "2 mm", "rod.density": 1000.0,
         "rod.youngs_modulus": "10 MPa", "rod.poisson_ratio": 0.3, "damping.time": 1e-3,
@@ -60,6 +60,25 @@ def test_cli_refuses_with_the_field_name(capsys, tmp_path):
         d = scene_to_dict(sc, units=False)
         d["stimulus"] = [{"kind": "light", "amplitude": -0.6}, {"kind": "heat", "amplitude": -0.6}]
         check_supported(scene_from_dict(d))
+
+
+def test_a_mesh_too_short_for_the_rods_curl_is_refused_or_warned():
+    """The layers must follow the free curl of the lit rod (0.31 /mm at most for the
+    paper's light): 14 layers along 145 mm (L/D = 250) are 3.2 rad each, refused before
+    any compute with the layers it needs; along 58 mm, 1.3 rad each, a warning; along
+    13 mm, 0.28 rad, nothing."""
+    import warnings
+
+    from fem3d.simulate import check_supported
+
+    base = with_updates(builtin_scene("light-angle"), {"fem3d.mesh": "16x1x14"})
+    with pytest.raises(SceneError, match=r"fem3d.mesh: .* 3.17 rad per layer.*16x1x89"):
+        check_supported(with_updates(base, {"rod.length": "145 mm"}))
+    with pytest.warns(UserWarning, match="fem3d.mesh: .*16x1x36"):
+        check_supported(with_updates(base, {"rod.length": "58 mm"}))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_supported(base)
 
 
 def test_cli_runs_a_short_scene(capsys, tmp_path):

@@ -74,3 +74,18 @@ def test_fem3d_sweeps_refuse_what_they_cannot_run(capsys):
     with pytest.raises(SystemExit):
         main(["--model", "fem3d", "--mesh", "7x1x4"])
     assert "--mesh" in capsys.readouterr().err
+
+
+def test_a_point_the_3d_model_refuses_is_recorded_not_run(monkeypatch):
+    """A sweep point fem3d refuses before compute (here: 4 layers along a 145 mm rod that
+    the light would coil) becomes a 'refused' row with the model's message."""
+    import fem3d.simulate
+
+    def no_run(*a, **k):
+        raise AssertionError("a refused point was run")
+
+    monkeypatch.setattr(fem3d.simulate, "simulate", no_run)
+    scene = with_updates(builtin_scene("light-angle"), {"fem3d.mesh": "8x1x4"})
+    sweep = Sweep("slenderness", "rod.length", ("145 mm",), (250,), "L/D")
+    rows = run_sweep(scene, sweep, log=lambda *a: None, model="fem3d")
+    assert rows[0]["status"] == "refused" and "fem3d.mesh" in rows[0]["message"]

@@ -99,7 +99,9 @@ def steady_shapes(scene: Scene, state, n_elements: int = 64, points: int = 11) -
     st, _ = transfer_state(state, scene, model)
     c3 = model.centreline(st.u)
     v_cm = model.node_mass @ st.v.reshape(-1, 3) / model.node_mass.sum()
-    sol = solve_steady(with_updates(scene, {"rod_model.n_elements": n_elements}))
+    # the shape only: the stability eigenvalues (a second compile) are not needed
+    sol = solve_steady(with_updates(scene, {"rod_model.n_elements": n_elements}),
+                       check_stability=False)
     cr = sol.state[:, :3]
     n = np.array(ground_frame(scene.ground)[2])
     out = {"3D": {}, "rod": {}}
@@ -149,7 +151,8 @@ def print_table(table: dict) -> None:
 if __name__ == "__main__":
     import argparse
 
-    from rodmodel.scene import load_scene
+    from rodmodel.cli import parse_sets
+    from rodmodel.scene import load_scene, with_updates
 
     ap = argparse.ArgumentParser(
         prog="python -m validation.compare",
@@ -157,5 +160,9 @@ if __name__ == "__main__":
     ap.add_argument("state", help="3D run directory or state file (validation/states/*.npz)")
     ap.add_argument("--scene", default="light-angle")
     ap.add_argument("--elements", type=int, default=64)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="scene updates, e.g. rod_model.section_law=finite (the 3D state "
+                         "keeps its own physics: change only the rod model's settings)")
     args = ap.parse_args()
-    print_shapes(steady_shapes(load_scene(args.scene), args.state, args.elements))
+    scene = with_updates(load_scene(args.scene), parse_sets(args.set))
+    print_shapes(steady_shapes(scene, args.state, args.elements))

@@ -17,6 +17,8 @@ is not in the check: see the README's mesh table for that). A point is
   energy): the error message is recorded, and the kept trajectory must be finite;
 - ``unconverged`` when both complete but disagree: the result at those settings is not
   to be trusted, which this table says instead of the result saying nothing.
+- ``refused`` (fem3d) when the 3D model refuses the scene before any compute (e.g. a mesh
+  whose layers cannot follow the rod's curl): the error message is recorded.
 
 Writes ``stress.csv``, ``stress.md`` and ``stress.png`` (mean velocity against the swept
 value, failures marked) to ``--out``.
@@ -27,12 +29,13 @@ from __future__ import annotations
 import argparse
 import csv
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from rodmodel.scene import builtin_scene, with_updates
+from rodmodel.scene import SceneError, builtin_scene, with_updates
 
 AGREE = 0.05  # base against refined mean velocity
 FLOOR = 1e-3  # of the speed scale R / t_ref: absolute agreement, for rods that hardly move
@@ -110,15 +113,34 @@ def run_sweep(scene, sweep: Sweep, log=print, model: str = "rod") -> list[dict]:
     rows = []
     for value, num in zip(sweep.values, sweep.numeric):
         s = with_updates(scene, {sweep.key: value})
+        caveats = []
+        if model == "fem3d":  # a scene the 3D model refuses is a result, not a crash
+            from fem3d.simulate import check_supported
+
+            try:
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")
+                    check_supported(s)
+                caveats = [str(w.message) for w in caught]
+            except SceneError as err:
+                rows.append(dict(sweep=sweep.name, value=num, status="refused",
+                                 velocity_mm_s=float("nan"), refined_velocity_mm_s=float("nan"),
+                                 difference=float("nan"), wall_s=0.0, message=str(err)))
+                log(f"{sweep.name:12s} {value!s:>12}: refused     {err}")
+                continue
         t0 = time.perf_counter()
         runs = []
-        for sc in refined_pair(s, model):
-            try:
-                runs.append(simulate(sc, progress=False))
-            except SimulationError as err:  # keeps the good part in err.result
-                runs.append(err.result)
+        with warnings.catch_warnings():
+            # the mesh caveats above, said once in the row
+            warnings.filterwarnings("ignore", message="fem3d.mesh:")
+            for sc in refined_pair(s, model):
+                try:
+                    runs.append(simulate(sc, progress=False))
+                except SimulationError as err:  # keeps the good part in err.result
+                    runs.append(err.result)
         wall = time.perf_counter() - t0
         status, diff, msg = classify(*runs, s.rod.radius / reference_time(s))
+        msg = "; ".join([m for m in [msg] + caveats if m])
         row = dict(sweep=sweep.name, value=num, status=status,
                    velocity_mm_s=1e3 * runs[0].measures.get("mean_velocity", float("nan")),
                    refined_velocity_mm_s=1e3 * runs[1].measures.get("mean_velocity",
@@ -163,7 +185,7 @@ def write(rows: list[dict], out: Path, settings: str, model: str = "rod") -> lis
         ax.plot(x[ok], v[ok], "o-", label="ok")
         bad = ~ok
         ax.plot(x[bad], np.where(np.isfinite(v[bad]), v[bad], 0.0), "rx", ms=9,
-                label="failed / unconverged")
+                label="failed / unconverged / refused")
         if np.all(x > 0) and x.max() / x.min() > 50:
             ax.set_xscale("log")
         ax.set_title(name, fontsize=9)
