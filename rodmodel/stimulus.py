@@ -292,9 +292,14 @@ def finite_section(frames, t, src: SourceArrays, lit, radius, nu_s, rule: DiskRu
                        stiffness centroid's shift off the axis costs no stretch energy).
 
     Relative to the linear law the loads are then m = E bending (kappa - kstar),
-    n_3 = E axial (sigma_3 - mean) up to the coupling of the stretch to the bending about
-    the shifted centroid, which is left out (its stretch is below 1e-2 of the bending
-    strain R kappa here)."""
+    n_3 = E axial (sigma_3 - mean), up to the coupling of the stretch to the bending about
+    the shifted centroid, which is left out: the energy of a bent section is exact with
+    the Schur complement, only the centreline's stretch under it is missed (the
+    centroid shift times kappa - kstar: 0.057 R times it for one source at -0.19, a
+    strain of ~3e-3 on the paper's rolling rod).
+
+    A section whose first source's ray runs along its axis (|u_perp| = 0) takes its
+    rule in the d1, d2 axes."""
     n = frames.shape[0]
     if src.count == 0:
         return (xp.zeros(n), xp.zeros((n, 3)), xp.full(n, math.pi * radius**2),
@@ -304,7 +309,7 @@ def finite_section(frames, t, src: SourceArrays, lit, radius, nu_s, rule: DiskRu
     # the rule's frame: the first source's in-plane direction g and its normal e
     u0 = ub[0][:, :2]
     ob0 = xp.sqrt(xp.maximum(xp.sum(u0**2, axis=-1), 1e-24))
-    g0 = u0 / ob0[:, None]
+    g0 = xp.where((ob0 > 1e-9)[:, None], u0 / ob0[:, None], xp.array([0.0, 1.0]))
     e0 = xp.stack([g0[:, 1], -g0[:, 0]], axis=-1)
     q = radius * (rule.x[None, :, None] * e0[:, None, :]
                   + rule.y[None, :, None] * g0[:, None, :])  # (N, J, 2)

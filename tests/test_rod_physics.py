@@ -139,8 +139,10 @@ def test_energy_is_conserved_without_damping_friction_or_stimulus():
     assert np.ptp(E[after]) / E[after].mean() < 0.02
 
 
-@pytest.mark.parametrize("response_time, law", [(0.0, "linear"), (0.05, "linear"),
-                                                (0.0, "finite")])
+# the finite section law's case is `slow` (~45 s, nearly all of it compiling a third
+# structure; the default suite is held under 15 minutes): `pytest -m slow` runs it
+@pytest.mark.parametrize("response_time, law", [
+    (0.0, "linear"), (0.05, "linear"), pytest.param(0.0, "finite", marks=pytest.mark.slow)])
 def test_power_budget_closes(response_time, law):
     """Rolling under light with damping, friction and (optionally) a response lag: the
     change of kinetic + elastic + gravitational energy equals the time integral of the

@@ -13,6 +13,7 @@ from rodmodel.simulation import simulate
 from rodmodel.steady import solve_steady
 
 
+@pytest.mark.slow  # ~2 min (a 5 s run and the solve with its stability, two compiles)
 def test_steady_climb_is_the_runs_steady_state():
     """Climbing the 5 deg incline: continuation from rest (stimulus, then tilt) lands on
     the state a run reaches. The run stops once two 0.5 s windows agree to 1%; its

@@ -163,3 +163,16 @@ def test_finite_section_of_a_uniform_eigenstrain_is_the_stretched_disk(nu_s):
     assert axial[0] == pytest.approx(math.pi * R**2 * J_s / lam_a**2, rel=1e-5)
     np.testing.assert_allclose(bending[0], math.pi * R**4 / 4 * lam_t**4 / lam_a * np.eye(2),
                                rtol=1e-5, atol=1e-10 * R**4)
+
+
+def test_finite_section_with_the_ray_along_the_axis_is_the_unlit_disk():
+    """A ray along the rod's axis (|u_perp| = 0) reaches no depth of the section: the
+    unstimulated disk, finite (the rule falls back to the d1, d2 axes)."""
+    R = 0.29e-3
+    mean, kstar, axial, bending = finite_section(
+        np.eye(3)[None], 0.0, _sources(-0.19, R, [[0.0, 0.0, 1.0]]), np.ones((1, 1)), R, 0.5,
+        disk_rule())
+    assert mean[0] == 0.0 and np.all(kstar == 0.0)
+    assert axial[0] == pytest.approx(math.pi * R**2, rel=1e-12)
+    np.testing.assert_allclose(bending[0], math.pi * R**4 / 4 * np.eye(2), rtol=1e-12,
+                               atol=1e-12 * R**4)
