@@ -396,10 +396,10 @@ def power_budget(t, y_s, p: RodParams):
         def field_energy(tt, phi):
             mean, kstar, stiff = section_law(
                 tt, rot.to_matrix(rot.multiply(qn, rot.small_rotation(phi))), p)
-            return _elastic_energy(*elastic_strains(sig, kap, mean, kstar), stiff, p)
+            return _elastic_energy(*elastic_strains(sig, kap, mean, kstar), stiff, p), stiff
 
-        stimulus = jax.jvp(field_energy, (t, zero), (jnp.ones_like(t), w))[1]
-        stiff = section_law(t, rot.to_matrix(qn), p)[2]
+        _, stimulus, stiff = jax.jvp(field_energy, (t, zero), (jnp.ones_like(t), w),
+                                     has_aux=True)
     viscous = p.beta * 2.0 * _elastic_energy(dsig, dkap, stiff, p) \
         if p.has_damping else jnp.zeros(())
     contact = jnp.zeros(())
