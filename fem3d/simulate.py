@@ -141,13 +141,9 @@ def check_supported(scene: Scene) -> None:
     # paper's amplitude curls through 42 rad, 3.2 rad per layer of 16x1x14); through
     # more than half a radian a hex8 layer misses the arc's chord by > 1%, which a
     # short run that never curls that far (tests, first milliseconds) may accept
-    from rodmodel.scene import effective_depth
-    from rodmodel.stimulus import section_factors
+    from rodmodel.stimulus import largest_eigen_curvature
 
-    ob = np.linspace(0.0, 1.0, 41)
-    k_max = sum(fmax * abs(s.amplitude) * section_factors(
-        effective_depth(s, scene.rod) * ob / scene.rod.radius)[1].max() / scene.rod.radius
-        for s in scene.stimulus)
+    k_max = largest_eigen_curvature(scene)
     turn = k_max * scene.rod.length / res.n_along
     if turn > 0.5:
         need = math.ceil(k_max * scene.rod.length / 0.5)

@@ -54,6 +54,7 @@ __all__ = [
     "section_factors", "SectionTable", "section_table", "disk_depth",
     "SourceArrays", "source_arrays", "schedule_factor", "mask_fraction",
     "point_eigenstrain", "eigenstretch", "disk_rule", "finite_section",
+    "largest_eigen_curvature",
 ]
 
 
@@ -230,6 +231,17 @@ def section_eigenstrain(frames, t, src: SourceArrays, lit, table: SectionTable, 
         mean = mean + e * m
         curv = curv - (e * c / radius)[:, None] * g
     return mean, curv
+
+
+def largest_eigen_curvature(scene: Scene) -> float:
+    """The largest eigen-curvature (1/m) the scene's sources can give a section together
+    (linear law, any obliquity, the schedules' largest factor): sum_k |eps_k| max c / R.
+    How far a lit rod can curl, which a discretisation along it must follow."""
+    R = scene.rod.radius
+    ob = np.linspace(0.0, 1.0, 41)
+    return sum(max(abs(f) for _, f in src.schedule) * abs(src.amplitude)
+               * section_factors(effective_depth(src, scene.rod) * ob / R)[1].max() / R
+               for src in scene.stimulus)
 
 
 # --------------------------------------------------------------------------- finite eigenstrain

@@ -43,9 +43,10 @@ def test_reference_for_takes_the_finest_settled_run_of_a_point():
     # ... unless no run of the point settled
     assert reference_for(scene, [finer]) is finer
     assert reference_for(with_updates(scene, {"light.angle": "45 deg"}), points) is None
-    # the value held against the rod model: the extrapolated mesh limit where stored
-    assert ref.velocity == (ref.extrapolated_velocity if math.isfinite(ref.extrapolated_velocity)
-                            else ref.steady_velocity)
+    # the value held against the rod model: the extrapolated mesh limit where stored,
+    # else the run's own
+    limit = 1.03 * ref.steady_velocity
+    assert dataclasses.replace(ref, extrapolated_velocity=limit).velocity == limit
     assert dataclasses.replace(ref, extrapolated_velocity=math.nan).velocity == ref.steady_velocity
 
 
