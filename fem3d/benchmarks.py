@@ -13,6 +13,14 @@
   on over 5 ms, beta = 10 ms) creeping into its bend in both models, at
   alpha_t0 = -0.01 and -0.19: curvature of the middle half at 4-30 ms, 3D over
   rod (the finite-strain Kelvin-Voigt check of the README, ~2 min);
+* ``shape [--meshes coarse,medium] [--amplitudes -0.01,-0.1,-0.19]``: the
+  light-angle rod's static shape in both models (rod model with the linear and
+  the finite section law, 80 elements; fem3d on each mesh), free (no ground, no
+  gravity, beta = 5 ms, real density) and lying (light from straight above, on
+  the ground under the scene's own mass-scaled weight, 0.6 s): chord, curvature
+  of the middle half and of the first millimetre, height of the middle; whether
+  the two models part in the free curl or in how the weight deforms it (~15 min
+  per medium-mesh row);
 * ``convergence [--scene NAME] [--meshes coarse,medium,fine] [--out DIR]
   [--from-rest] [--steady-tolerance TOL]``: the scene to steady on each mesh
   (one run directory per mesh under DIR, checkpointed: run it again to resume an
@@ -186,6 +194,84 @@ def free_rod_creep(amplitudes=(-0.01, -0.19), times=(0.004, 0.008, 0.012, 0.02, 
     return rows
 
 
+def _shape_row(model: str, x, ground_normal=None) -> dict:
+    """Figures of a static centreline x (M, 3), m: chord (mm), curvature of the
+    middle half (least-squares circle in its best-fit plane) and mean curvature
+    of the first and last millimetre (turning angle per length), 1/mm; with a
+    ground normal, the middle's and the ends' height above z = 0 (mm)."""
+    from rodmodel.measures import circle_radius
+
+    x = np.asarray(x)
+    m = x.shape[0]
+    mid = x[m // 4: m - m // 4]
+    mid = mid - mid.mean(0)
+    plane = np.linalg.svd(mid, full_matrices=False)[2][:2]
+    seg = np.diff(x, axis=0)
+    ds = np.linalg.norm(seg, axis=1)
+    t = seg / ds[:, None]
+    turn = np.arccos(np.clip((t[1:] * t[:-1]).sum(1), -1.0, 1.0))
+    s = np.cumsum(ds)[:-1]
+    length = float(ds.sum())
+    ends = (s < 1e-3) | (s > length - 1e-3)
+    row = dict(model=model, chord_mm=1e3 * float(np.linalg.norm(x[-1] - x[0])),
+               middle_curvature_per_mm=1e-3 / circle_radius(mid @ plane.T),
+               end_curvature_per_mm=1e-3 * float(turn[ends].sum() / (0.5 * (
+                   ds[1:] + ds[:-1]))[ends].sum()))
+    if ground_normal is not None:
+        h = x @ np.asarray(ground_normal)
+        row.update(middle_height_mm=1e3 * float(h[m // 2]),
+                   end_height_mm=1e3 * float(0.5 * (h[0] + h[-1])))
+    return row
+
+
+def static_shapes(meshes=("coarse", "medium"), amplitudes=(-0.01, -0.1, -0.19),
+                  lying: bool = True) -> list:
+    """The light-angle rod's static shape in both models (module doc, ``shape``);
+    prints and returns the rows (dicts of :func:`_shape_row` plus case and
+    amplitude)."""
+    import json
+
+    from rodmodel.scene import load_scene, with_updates
+    from rodmodel.simulation import simulate as simulate_rod
+
+    from .simulate import simulate as simulate_fem
+
+    base = with_updates(load_scene("light-angle"), {
+        "run.stop_when_steady": False, "run.output_interval": "5 ms"})
+    cases = [("free", a, with_updates(base, {
+        "ground.enabled": False, "ground.gravity": 0.0, "damping.time": "5 ms",
+        "rod.density": "1100 kg/m^3", "run.duration": "150 ms",
+        "stimulus.0.amplitude": a})) for a in amplitudes]
+    if lying:
+        # light from straight above: the rod curls ends-up and rests on its middle;
+        # 0.6 s = the 0.05 s ramp and 7 damping times (the straight state's rolling
+        # instability takes longer to grow from round-off: the CM speed says)
+        cases.append(("lying", -0.19, with_updates(base, {
+            "stimulus.0.elevation": "90 deg", "run.duration": "0.6 s"})))
+    rows = []
+    for case, amp, scene in cases:
+        normal = (0.0, 0.0, 1.0) if scene.ground.enabled else None
+
+        def report(model, x):
+            row = dict(case=case, amplitude=amp, **_shape_row(model, x[-1], normal))
+            # static? the middle's curvature 10 ms earlier, and the CM's drift
+            row["middle_curvature_10ms_before"] = _shape_row(model, x[-3])[
+                "middle_curvature_per_mm"]
+            row["cm_drift_mm"] = 1e3 * float(np.linalg.norm(
+                x[-1].mean(0) - x[-3].mean(0)))
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+
+        for law in ("linear", "finite"):
+            r = simulate_rod(with_updates(scene, {
+                "rod_model.section_law": law, "rod_model.n_elements": 80,
+                "rod_model.integrator": "kvaerno3"}))
+            report(f"rod {law}", r.x)
+        for mesh in meshes:
+            report(f"fem3d {mesh}", simulate_fem(with_updates(scene, {"fem3d.mesh": mesh})).x)
+    return rows
+
+
 def convergence(scene_name: str = "light-angle", meshes=("coarse", "medium", "fine"),
                 out: str = "runs/convergence", sequence: bool = True,
                 steady_tolerance: float | None = None) -> dict:
@@ -276,12 +362,16 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(prog="python -m fem3d.benchmarks", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", nargs="*", default=["timing", "locking"],
-                    choices=["timing", "locking", "one-turn", "creep", "convergence"])
+                    choices=["timing", "locking", "one-turn", "creep", "shape", "convergence"])
     ap.add_argument("--mesh", default="medium", help="mesh preset for one-turn")
     ap.add_argument("--scene", default="light-angle", help="scene for one-turn, convergence")
-    ap.add_argument("--meshes", default="coarse,medium,fine",
-                    help="comma-separated meshes for convergence, presets or "
-                         "AROUNDxRINGSxLAYERS (three for the extrapolation)")
+    ap.add_argument("--meshes", default=None,
+                    help="comma-separated meshes for convergence (default coarse,medium,"
+                         "fine: three for the extrapolation) and shape (default coarse,"
+                         "medium), presets or AROUNDxRINGSxLAYERS")
+    ap.add_argument("--amplitudes", default="-0.01,-0.1,-0.19",
+                    help="shape: comma-separated eigenstrain amplitudes of the free rod")
+    ap.add_argument("--no-lying", action="store_true", help="shape: free rod only")
     ap.add_argument("--out", default="runs/convergence", help="run folder for convergence")
     ap.add_argument("--steady-tolerance", type=float, default=None,
                     help="convergence: run.steady_tolerance for every level (default: the "
@@ -299,8 +389,14 @@ if __name__ == "__main__":
             one_turn(args.scene, args.mesh)
         elif what == "creep":
             free_rod_creep()
+        elif what == "shape":
+            static_shapes([m.strip() for m in (args.meshes or "coarse,medium").split(",")
+                           if m.strip()],
+                          [float(a) for a in args.amplitudes.split(",") if a.strip()],
+                          lying=not args.no_lying)
         else:
-            meshes = [m.strip() for m in args.meshes.split(",") if m.strip()]
+            meshes = [m.strip() for m in (args.meshes or "coarse,medium,fine").split(",")
+                      if m.strip()]
             from .mesh import resolve_mesh
             for m in meshes:
                 try:

@@ -454,6 +454,18 @@ class DynamicModel:
         """-f_ext . x of the constant gravity field (J), relative to the reference."""
         return -float(self.M @ np.tile(self.gravity, self.ndof // 3) @ u)
 
+    def viscous_power(self, state: "DynState") -> np.ndarray:
+        """Kelvin-Voigt dissipation of each element (ne,) (W) at a state:
+        qdot . r_v over its nodal and mode rates (>= 0); zeros without damping."""
+        if not self.visc:
+            return np.zeros(self.ne)
+        u, v = jnp.asarray(state.u), jnp.asarray(state.v)
+        mv = jnp.asarray(state.mode_v).reshape(self.ne, kn.N_MODES, 3)
+        q = jnp.concatenate([u[self.edofs].reshape(self.ne, 8, 3), state.modes.alpha], axis=1)
+        qd = jnp.concatenate([v[self.edofs].reshape(self.ne, 8, 3), mv], axis=1)
+        forces = _viscous_forces(q, qd, self.geometry, self.mat, jnp.asarray(state.eps))
+        return np.asarray(jnp.sum(forces * qd, axis=(1, 2)))
+
     def power_budget(self, state: "DynState") -> dict:
         """Where the mechanical energy comes from and goes at one state (W),
         the rod model's budget (:func:`rodmodel.rod.power_budget`) in 3D:
@@ -480,12 +492,7 @@ class DynamicModel:
                 rate = self._field_rate(u, v, jnp.asarray(float(state.t)))
             dW = _energy_eps(u, state.modes.alpha, self.geometry, self.edofs, eps, self.mat)
             stimulus = float(jnp.sum(dW * rate))
-        viscous = 0.0
-        if self.visc:
-            mv = jnp.asarray(state.mode_v).reshape(self.ne, kn.N_MODES, 3)
-            q = jnp.concatenate([u[self.edofs].reshape(self.ne, 8, 3), state.modes.alpha], axis=1)
-            qd = jnp.concatenate([v[self.edofs].reshape(self.ne, 8, 3), mv], axis=1)
-            viscous = float(jnp.sum(_viscous_forces(q, qd, self.geometry, self.mat, eps) * qd))
+        viscous = float(np.sum(self.viscous_power(state))) if self.visc else 0.0
         contact = 0.0
         if self.contact is not None:
             # forces at the state, the dashpot on the current gap rate: previous

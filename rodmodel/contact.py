@@ -158,15 +158,22 @@ def _patch_section(x, t_l, t_r, s, l0, n, radius):
     t = t / jnp.sqrt(jnp.sum(t**2, axis=-1, keepdims=True))
     n_perp = n[None, :] - jnp.sum(t * n, axis=-1, keepdims=True) * t
     n_perp_len = jnp.sqrt(jnp.sum(n_perp**2, axis=-1, keepdims=True) + 1e-30)
-    return c, t, lam, -radius * n_perp / n_perp_len
+    return c, t, lam, -radius[:, None] * n_perp / n_perp_len
 
 
-def ground_contact(x, v, R, w_body, p):
+def ground_contact(x, v, R, w_body, p, radius=None):
     """Contact forces on nodes (N+1, 3) lab and couples on elements (N, 3) body.
 
-    x, v: (N+1, 3) nodes; R: (N, 3, 3) frames; w_body: (N, 3) body angular velocity.
+    x, v: (N+1, 3) nodes; R: (N, 3, 3) frames; w_body: (N, 3) body angular velocity;
+    radius: (N,) section radius of each element (m), None: p.radius (a patch takes
+    the mean of its elements').
     """
     n, l0, N = p.normal, p.l0, p.n
+    if radius is None:
+        radius = p.radius * jnp.ones(N + 1)
+    else:
+        radius = jnp.concatenate([radius[:1], 0.5 * (radius[:-1] + radius[1:]),
+                                  radius[-1:]])
     d3 = R[:, :, 2]
     w_lab = jnp.einsum("nij,nj->ni", R, w_body)
     # patch i: left element i-1, right element i (the end patches have one element)
@@ -179,7 +186,7 @@ def ground_contact(x, v, R, w_body, p):
     # the gap along each patch, the quadratic through its ends and middle
     mid = 0.5 * (lo + hi)
     normal_parts = (x @ n, t_l @ n, t_r @ n, jnp.sum(t_l * t_r, -1))
-    g_lo, g_mid, g_hi = (_patch_gap(*normal_parts, s, l0, p.radius) for s in (lo, mid, hi))
+    g_lo, g_mid, g_hi = (_patch_gap(*normal_parts, s, l0, radius) for s in (lo, mid, hi))
     h = hi - lo
     g1 = (g_hi - g_lo) / h
     g2 = 2.0 * (g_hi - 2.0 * g_mid + g_lo) / h**2
@@ -191,7 +198,7 @@ def ground_contact(x, v, R, w_body, p):
     # the resultant's point (the patch middle while it does not touch)
     eps = 1e-6 * p.smooth**1.5 * l0
     s = (m32s + eps * mid) / (m32 + eps)
-    c, t, lam, arm = _patch_section(x, t_l, t_r, s, l0, n, p.radius)
+    c, t, lam, arm = _patch_section(x, t_l, t_r, s, l0, n, radius)
 
     # velocity of the material point at the contact, a linear map of (v_i, w_l, w_r):
     # dc/dt at fixed s (the tangents turn with their elements) + the section's spin

@@ -61,6 +61,7 @@ class RodParams(eqx.Module):
     has_lag: bool = eqx.field(static=True)
     n_push: int = eqx.field(static=True)
     finite_law: bool = eqx.field(static=True)
+    swelling: bool = eqx.field(static=True)
 
     l0: jax.Array
     radius: jax.Array
@@ -158,6 +159,7 @@ def make_params(scene: Scene) -> RodParams:
         has_friction=scene.ground.enabled and scene.ground.friction > 0,
         has_damping=scene.damping.time > 0, has_lag=r.response_time > 0,
         n_push=len(scene.push), finite_law=m.section_law == "finite" and src.count > 0,
+        swelling=bool(m.section_swelling) and src.count > 0,
         l0=f(l0), radius=f(r.radius),
         S=f([k_shear * G * A, k_shear * G * A, E * A]),
         B=f([E * I, E * I, G * 2 * I]),
@@ -249,6 +251,15 @@ def section_law(t, R, p: RodParams):
     return mean, kstar, (p.youngs * axial, p.youngs * bending)
 
 
+def contact_radius(mean_eps, p: RodParams):
+    """Each element's radius (N,) (m) for the ground contact: R, or with section
+    swelling R (1 - nu_s <eps*>), the section's mean transverse eigenstretch (the
+    transverse part -nu_s eps* of the eigenstrain tensor, averaged over the disk)."""
+    if not p.swelling:
+        return None
+    return p.radius * (1.0 - p.nu_s * mean_eps)
+
+
 def section_stresses(sig, kap, stiff, p: RodParams):
     """The stress resultants (n (N,3), m (N-1,3), body) of strain measures (sig, kap) of
     the shapes of `strains`: S sig and B kap, or with the finite law's stiff the
@@ -319,7 +330,7 @@ def vector_field(t_s, y_s, p: RodParams):
     force, couple = internal_loads(x, v, qn, w, mean, kstar, p, stiff)
     force = force + p.node_mass[:, None] * (p.gravity + push_acceleration(t, p))
     if p.has_ground:
-        fc, cc = ground_contact(x, v, R, w, p)
+        fc, cc = ground_contact(x, v, R, w, p, contact_radius(mean, p))
         force = force + fc
         couple = couple + cc
     J = p.body_inertia
@@ -356,6 +367,16 @@ def energies(t, y_s, p: RodParams):
 def _elastic_energy(sig_e, kap_e, stiff, p: RodParams):
     n, m = section_stresses(sig_e, kap_e, stiff, p)
     return 0.5 * p.l0 * (jnp.sum(n * sig_e) + jnp.sum(m * kap_e))
+
+
+def viscous_power(dsig, dkap, stiff, p: RodParams):
+    """Kelvin-Voigt dissipation (W) of the strain rates (dsig (N,3), dkap (N-1,3), the
+    shapes of `strains`): its stretch and shear part per element (N,) and its bending
+    and twist part per interior node (N-1,), beta (n . dsigma + m . dkappa) l0 with the
+    section's stress resultants of the rates (each >= 0)."""
+    n, m = section_stresses(dsig, dkap, stiff, p)
+    return (p.beta * p.l0 * jnp.sum(n * dsig, axis=-1),
+            p.beta * p.l0 * jnp.sum(m * dkap, axis=-1))
 
 
 def power_budget(t, y_s, p: RodParams):
@@ -400,11 +421,16 @@ def power_budget(t, y_s, p: RodParams):
 
         _, stimulus, stiff = jax.jvp(field_energy, (t, zero), (jnp.ones_like(t), w),
                                      has_aux=True)
-    viscous = p.beta * 2.0 * _elastic_energy(dsig, dkap, stiff, p) \
+    viscous = sum(jnp.sum(part) for part in viscous_power(dsig, dkap, stiff, p)) \
         if p.has_damping else jnp.zeros(())
     contact = jnp.zeros(())
     if p.has_ground:
-        fc, cc = ground_contact(x, v, rot.to_matrix(qn), w, p)
+        # with section swelling the radius follows the field; the work of its rate
+        # (zero in steady rolling, where the field is steady under each section) is
+        # not in this budget
+        acting = (lagged_eigenstrain(y, p)[0] if p.has_lag
+                  else section_law(t, rot.to_matrix(qn), p)[0]) if p.swelling else None
+        fc, cc = ground_contact(x, v, rot.to_matrix(qn), w, p, contact_radius(acting, p))
         contact = jnp.sum(fc * v) + jnp.sum(cc * w)
     push = jnp.sum(p.node_mass * (v @ push_acceleration(t, p)))
     return dict(stimulus=stimulus, viscous=viscous, contact=contact, push=push)

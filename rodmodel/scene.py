@@ -175,6 +175,11 @@ class RodModelSettings:
             "disk integrals) or 'finite' (the 3D model's multiplicative law reduced to "
             "the section: the contracted, lit material is stiffer per reference strain, "
             "x1.35 in bending at alpha_t0 = -0.19; needs rod.response_time = 0)"))
+    section_swelling: bool = field(default=False, metadata=dict(
+        doc="the sections swell with the stimulus's transverse eigenstrain: each "
+            "element's contact radius is R (1 - nu_s <eps*>), its mean over the section "
+            "(the 3D sections do: 1.046 R in the rolling light-angle rod's middle, "
+            "measured); off (default): rigid disks of radius R, as in the paper's rod"))
     n_elements: int = field(default=20, metadata=dict(doc="rod elements along the length"))
     integrator: str = field(default="ros34pw2", metadata=dict(
         doc="'ros34pw2' (default: Rosenbrock-W, one Jacobian per step; ~4.5x faster on "

@@ -81,3 +81,32 @@ def test_bent_rod_contact_force_acts_at_its_lowest_point(n_elements, force_tol):
         assert abs(F[0]) < 1e-9 * F[2] and abs(F[1]) < 1e-9 * F[2]  # no friction at rest
         x_resultant = -M[1] / F[2]
         assert abs(x_resultant) < 0.02 * a, (frac, x_resultant, a)
+
+
+def test_a_swollen_section_lifts_the_rod_by_its_mean_transverse_eigenstretch():
+    """rod_model.section_swelling: a straight rod lit equally from both sides (no
+    curvature, a uniform mean eigenstrain <eps*> = 2 eps m(1)) lies with its centre
+    R (1 - nu_s <eps*>) above the ground, less the static penetration under its weight
+    (contact_penetration R, x (1/lambda)^(2/3) for the weight per contracted length):
+    the eigenstrain law's disk mean m(z) (stimulus.section_factors), not the contact
+    code, gives the expected height."""
+    from rodmodel.scene import scene_from_dict, scene_to_dict
+    from rodmodel.simulation import simulate
+    from rodmodel.stimulus import section_factors
+
+    base = with_updates(builtin_scene("light-angle"), {
+        "rod_model.section_swelling": True, "run.duration": "0.4 s",
+        "run.stop_when_steady": False, "rod_model.n_elements": 12})
+    d = scene_to_dict(base, units=False)
+    amp = -0.05
+    d["stimulus"] = [dict(d["stimulus"][0], amplitude=amp, elevation=0.0, azimuth=az)
+                     for az in (0.0, math.pi)]
+    scene = scene_from_dict(d)
+    r = simulate(scene)
+    R, nu_s = scene.rod.radius, scene.rod.stimulus_poisson_ratio
+    mean = 2 * amp * float(section_factors(1.0)[0][0])
+    sink = scene.rod_model.contact_penetration * R * (1 + mean) ** (-2 / 3)
+    height = r.x[-1][2:-2, 2]  # the end patches carry half an element: 6e-4 R lower
+    assert np.ptp(height) < 1e-4 * R  # straight
+    assert height.mean() == pytest.approx(R * (1 - nu_s * mean) - sink, abs=1e-4 * R)
+    assert R * (1 - nu_s * mean) - R > 0.02 * R  # the swelling is what is measured

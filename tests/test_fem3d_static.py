@@ -124,3 +124,29 @@ def test_finite_section_law_gives_the_stiffness_of_the_eigenstrained_3d_rod():
     ratio_linear = (1 + mean[0]) ** 2
     assert ratio_3d == pytest.approx(ratio_finite, rel=0.05)
     assert ratio_linear / ratio_3d > 1.5  # the linear law misses it by far
+
+
+def test_shape_figures_of_a_constructed_arc():
+    """fem3d.benchmarks' static-shape figures on a circular arc in a tilted plane
+    with straight 1 mm ends: chord and curvatures against the closed forms."""
+    from fem3d.benchmarks import _shape_row
+
+    rc, phi = 3e-3, 3.0  # arc radius (m), angle (rad)
+    a = np.linspace(-phi / 2, phi / 2, 241)
+    arc = np.stack([rc * np.sin(a), np.zeros_like(a), rc * (1 - np.cos(a))], axis=1)
+    tilt = np.array([[1, 0, 0], [0, math.cos(0.4), -math.sin(0.4)],
+                     [0, math.sin(0.4), math.cos(0.4)]])
+    x = arc @ tilt.T
+    row = _shape_row("arc", x, ground_normal=(0.0, 0.0, 1.0))
+    assert row["chord_mm"] == pytest.approx(2e3 * rc * math.sin(phi / 2), rel=1e-9)
+    assert row["middle_curvature_per_mm"] == pytest.approx(1e-3 / rc, rel=1e-6)
+    assert row["end_curvature_per_mm"] == pytest.approx(1e-3 / rc, rel=1e-3)
+    assert row["middle_height_mm"] == pytest.approx(0.0, abs=1e-9)
+    h_end = rc * (1 - math.cos(phi / 2)) * math.cos(0.4)
+    assert row["end_height_mm"] == pytest.approx(1e3 * h_end, rel=1e-9)
+    # straight 1 mm ends along the arc's end tangents: the end figures see them
+    t_start = np.array([math.cos(phi / 2), 0.0, -math.sin(phi / 2)]) @ tilt.T
+    t_end = np.array([math.cos(phi / 2), 0.0, math.sin(phi / 2)]) @ tilt.T
+    ext = np.linspace(0.0, 1e-3, 41)[1:, None]
+    x2 = np.concatenate([x[0] - ext[::-1] * t_start, x, x[-1] + ext * t_end])
+    assert _shape_row("arc", x2)["end_curvature_per_mm"] < 0.1e-3 / rc

@@ -93,3 +93,54 @@ def test_steady_shapes_of_the_stored_state_and_the_rod_model():
         assert R * 0.95 < h.min() < R * 1.1, name
     assert shapes["3D"]["chord"] == pytest.approx(7.0531e-3, rel=1e-4)
     assert shapes["3D"]["spin_rate"] == pytest.approx(-9.2488, rel=1e-3)
+
+    # where each dissipates (validation.compare.dissipation_profile): mirror-symmetric
+    # profiles (the element and node bookkeeping), and the 3D state, which spins as
+    # fast, dissipates more than the rod model in every tenth of the length
+    from validation.compare import dissipation_profile
+
+    prof = dissipation_profile(scene, state, n_elements=16)
+    for name in ("3D", "rod"):
+        pw = np.array(prof[name]["power"])
+        assert np.all(pw > 0) and np.allclose(pw, pw[::-1], rtol=1e-3), name
+    assert np.all(np.array(prof["3D"]["power"]) > np.array(prof["rod"]["power"]))
+
+
+def test_the_3d_sections_swell_as_the_rod_models_section_swelling_says():
+    """In the stored 3D rolling state the middle half's sections stand higher over
+    their lowest points than the radius R, by the section's mean transverse
+    eigenstretch: the arm is R (1 - nu_s <eps*>) with <eps*> the rod model's disk mean
+    for this light (rod_model.section_swelling), within 0.5%; the rigid disk R is 4.6%
+    short. An independent check of the swelling law on the 3D model's own field."""
+    from pathlib import Path
+
+    import jax.numpy as jnp
+
+    from fem3d.mesh import cylinder_mesh
+    from rodmodel import rod
+
+    state = np.load(Path(__file__).parents[1] / "validation" / "states"
+                    / "light-angle-medium.npz")
+    scene = with_updates(builtin_scene("light-angle"), {"rod_model.section_swelling": True})
+    L, R = float(state["rod_length"]), float(state["rod_radius"])
+    mesh = cylinder_mesh(L, R, str(state["mesh"]))
+    X = mesh.p.T
+    x = X + state["u"][: X.size].reshape(-1, 3)
+    s = (X[:, 0] - X[:, 0].min()) / L
+    layers = np.unique(np.round(s * 1e6))
+    arms = []
+    for k in layers:
+        on = np.round(s * 1e6) == k
+        if 0.25 <= k * 1e-6 <= 0.75:
+            arms.append(x[on, 2].mean() - x[on, 2].min())
+    arm = np.mean(arms)
+    # the rod model's swollen radius for the straight rod along x (frames d1, d2, d3 =
+    # y, z, x), which this light crosses in the sections' plane
+    p = rod.make_params(scene)
+    t_full = scene.stimulus[0].schedule[-1][0]
+    frame = jnp.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    mean, _, _ = rod.section_law(t_full, jnp.tile(frame, (p.n, 1, 1)), p)
+    swollen = float(rod.contact_radius(mean, p)[p.n // 2])
+    assert swollen / R == pytest.approx(1.0463, abs=1e-3)  # 1 + 0.5 * 0.19 * m(1)
+    assert arm == pytest.approx(swollen, rel=5e-3)
+    assert abs(arm / R - 1.0) > 0.04

@@ -123,6 +123,63 @@ def steady_shapes(scene: Scene, state, n_elements: int = 64, points: int = 11) -
     return out
 
 
+def dissipation_profile(scene: Scene, state, n_elements: int = 60, bins: int = 10) -> dict:
+    """Where along the rod each model dissipates: the Kelvin-Voigt power (W) in each
+    of ``bins`` equal lengths, for a stored 3D state (as in `steady_shapes`; by each
+    element's reference axial position) and for the rod model's steady rolling of the
+    same scene at ``n_elements`` (by element centre, each interior node's bending
+    shared by its two elements), with each model's total and spin. Where the totals differ, this says where."""
+    import jax
+    import jax.numpy as jnp
+
+    from fem3d.simulate import build_model, checkpoint_mesh, transfer_state
+    from rodmodel import rod
+    from rodmodel import rotations as rot
+    from rodmodel.scene import with_updates
+    from rodmodel.steady import solve_steady, steady_time
+
+    edges = np.linspace(0.0, 1.0, bins + 1)
+
+    def binned(s, power):
+        k = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, bins - 1)
+        return np.bincount(k, weights=power, minlength=bins)
+
+    model, _ = build_model(scene, checkpoint_mesh(state))
+    st, _ = transfer_state(state, scene, model)
+    X = model.mesh.p.T
+    s3 = (X[model.mesh.t].mean(axis=0)[:, 0] - X[:, 0].min()) / scene.rod.length
+    p3 = binned(s3, model.viscous_power(st))
+
+    sc = with_updates(scene, {"rod_model.n_elements": n_elements})
+    sol = solve_steady(sc, check_stability=False)
+    p = rod.make_params(sc)
+    y = jnp.asarray(sol.state)
+    N = p.n
+    qn = rot.normalize(y[:N, rod.Q])
+    (_, _), (dsig, dkap) = jax.jvp(lambda xx, ph: rod.strains(xx, qn, ph, p),
+                                   (y[:, rod.X], jnp.zeros((N, 3))), (y[:, rod.V], y[:N, rod.W]))
+    stiff = rod.section_law(steady_time(sc), rot.to_matrix(qn), p)[2]
+    stretch, bend = (np.asarray(a) for a in rod.viscous_power(dsig, dkap, stiff, p))
+    # each interior node's bending power half to either of its elements
+    per_element = stretch + np.concatenate([[0.0], bend / 2]) + np.concatenate([bend / 2, [0.0]])
+    pr = binned((np.arange(N) + 0.5) / N, per_element)
+    return {"edges": edges.tolist(),
+            "3D": {"power": p3.tolist(), "total": float(p3.sum()),
+                   "spin_rate": float(model.spin(st.u, st.v))},
+            "rod": {"power": pr.tolist(), "total": float(pr.sum()),
+                    "spin_rate": float(sol.spin_rate)}}
+
+
+def print_dissipation(prof: dict) -> None:
+    a, b, e = prof["3D"], prof["rod"], prof["edges"]
+    print(f"{'s/L':>11s} {'3D (uW)':>9s} {'rod (uW)':>9s} {'3D / rod':>9s}")
+    for i in range(len(e) - 1):
+        pa, pb = a["power"][i] * 1e6, b["power"][i] * 1e6
+        print(f"{e[i]:5.2f}-{e[i + 1]:4.2f} {pa:9.2f} {pb:9.2f} {pa / pb:9.3f}")
+    print(f"total: 3D {a['total'] * 1e6:.1f} uW at {a['spin_rate']:.4f} rad/s, rod "
+          f"{b['total'] * 1e6:.1f} uW at {b['spin_rate']:.4f} rad/s")
+
+
 def print_shapes(shapes: dict) -> None:
     a, b = shapes["3D"], shapes["rod"]
     print(f"{'s/L':>6s} {'height 3D':>10s} {'rod (mm)':>9s} {'curv. 3D':>9s} {'rod (1/mm)':>11s}")
@@ -160,9 +217,13 @@ if __name__ == "__main__":
     ap.add_argument("state", help="3D run directory or state file (validation/states/*.npz)")
     ap.add_argument("--scene", default="light-angle")
     ap.add_argument("--elements", type=int, default=64)
+    ap.add_argument("--dissipation", action="store_true",
+                    help="also the Kelvin-Voigt power along the rod in both models")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="scene updates, e.g. rod_model.section_law=finite (the 3D state "
                          "keeps its own physics: change only the rod model's settings)")
     args = ap.parse_args()
     scene = with_updates(load_scene(args.scene), parse_sets(args.set))
     print_shapes(steady_shapes(scene, args.state, args.elements))
+    if args.dissipation:
+        print_dissipation(dissipation_profile(scene, args.state, args.elements))
