@@ -278,6 +278,12 @@ def _viscous_forces(q, qd, geometry, mat, eps):
         q, qd, geometry, mat, eps)
 
 
+@jax.jit
+def _viscous_split(q, qd, geometry, mat, eps):
+    return jax.vmap(kn.element_viscous_split, in_axes=(0, 0, 0, None, 0))(
+        q, qd, geometry, mat, eps)
+
+
 class DynamicModel:
     """The spatial model of a scene: mesh, material, mass, loads, contact and
     stimulus, with the lab-frame reference coordinates of the mesh.
@@ -454,17 +460,33 @@ class DynamicModel:
         """-f_ext . x of the constant gravity field (J), relative to the reference."""
         return -float(self.M @ np.tile(self.gravity, self.ndof // 3) @ u)
 
+    def _element_rates(self, state: "DynState"):
+        u, v = jnp.asarray(state.u), jnp.asarray(state.v)
+        mv = jnp.asarray(state.mode_v).reshape(self.ne, kn.N_MODES, 3)
+        q = jnp.concatenate([u[self.edofs].reshape(self.ne, 8, 3), state.modes.alpha], axis=1)
+        qd = jnp.concatenate([v[self.edofs].reshape(self.ne, 8, 3), mv], axis=1)
+        return q, qd
+
     def viscous_power(self, state: "DynState") -> np.ndarray:
         """Kelvin-Voigt dissipation of each element (ne,) (W) at a state:
         qdot . r_v over its nodal and mode rates (>= 0); zeros without damping."""
         if not self.visc:
             return np.zeros(self.ne)
-        u, v = jnp.asarray(state.u), jnp.asarray(state.v)
-        mv = jnp.asarray(state.mode_v).reshape(self.ne, kn.N_MODES, 3)
-        q = jnp.concatenate([u[self.edofs].reshape(self.ne, 8, 3), state.modes.alpha], axis=1)
-        qd = jnp.concatenate([v[self.edofs].reshape(self.ne, 8, 3), mv], axis=1)
+        q, qd = self._element_rates(state)
         forces = _viscous_forces(q, qd, self.geometry, self.mat, jnp.asarray(state.eps))
         return np.asarray(jnp.sum(forces * qd, axis=(1, 2)))
+
+    def viscous_power_split(self, state: "DynState") -> dict:
+        """Each element's dissipation (ne,) (W) split by :func:`kernels.element_viscous_split`:
+        total, axial, axial_shear and section (the in-plane rest)."""
+        if not self.visc:
+            z = np.zeros(self.ne)
+            return dict(total=z, axial=z, axial_shear=z, section=z)
+        q, qd = self._element_rates(state)
+        total, axial, shear = (np.asarray(a) for a in _viscous_split(
+            q, qd, self.geometry, self.mat, jnp.asarray(state.eps)))
+        return dict(total=total, axial=axial, axial_shear=shear,
+                    section=total - axial - shear)
 
     def power_budget(self, state: "DynState") -> dict:
         """Where the mechanical energy comes from and goes at one state (W),

@@ -378,18 +378,41 @@ def jacfwd_system(element_residual: Callable) -> Callable:
     return system
 
 
+def natural_strain_rate(F, Fdot, eps, nu_s):
+    """The total strain rate in the natural configuration, F_s^-T sym(F^T Fdot)
+    F_s^-1 (..., 3, 3) (1/s, reference axes: 0 along the rod), with diag(F_s^-1)
+    (..., 3) and J_s (...) of the eigenstrain eps (...)."""
+    inv, Js = _stimulus_inverse(eps, nu_s)
+    FtFd = jnp.einsum("...ki,...kl->...il", F, Fdot)
+    Ed = 0.5 * (FtFd + jnp.swapaxes(FtFd, -1, -2))
+    return inv[..., :, None] * Ed * inv[..., None, :], inv, Js
+
+
 def viscous_piola(F, Fdot, eps, mat: Material):
     """Kelvin-Voigt first Piola stress F S_v (..., 3, 3) (Pa) at points with
     deformation gradient F, its rate Fdot (1/s) and eigenstrain eps (...)
     (module doc: the total strain rate in the natural configuration)."""
-    inv, Js = _stimulus_inverse(eps, mat.nu_s)
-    FtFd = jnp.einsum("...ki,...kl->...il", F, Fdot)
-    Ed = 0.5 * (FtFd + jnp.swapaxes(FtFd, -1, -2))
-    Db = inv[..., :, None] * Ed * inv[..., None, :]
+    Db, inv, Js = natural_strain_rate(F, Fdot, eps, mat.nu_s)
     tr = jnp.trace(Db, axis1=-2, axis2=-1)
     Sb = mat.beta * (mat.lam * tr[..., None, None] * jnp.eye(3) + 2.0 * mat.mu * Db)
     Sv = (Js[..., None, None] * inv[..., :, None]) * Sb * inv[..., None, :]
     return jnp.einsum("...ik,...kl->...il", F, Sv)
+
+
+def element_viscous_split(q, qdot, geo, mat: Material, eps):
+    """One element's Kelvin-Voigt dissipation (W) split as a rod would see it:
+    (total, axial, axial shear), the axial part beta E J_s D_00^2 and the shear part
+    beta 4 mu J_s (D_01^2 + D_02^2) of the natural strain rate D (what a rod's fibre
+    stretch and shear rates dissipate); the rest, total - axial - shear, is the
+    section's in-plane straining, which a rod's rigid sections cannot have."""
+    F = deformation_gradient(q, geo.B)
+    Fdot = jnp.einsum("ai,qak->qik", qdot, geo.B)
+    total = jnp.sum(geo.wdet * jnp.einsum("qij,qij->q", viscous_piola(F, Fdot, eps, mat), Fdot))
+    D, _, Js = natural_strain_rate(F, Fdot, eps, mat.nu_s)
+    E = mat.mu * (3.0 * mat.lam + 2.0 * mat.mu) / (mat.lam + mat.mu)
+    axial = jnp.sum(geo.wdet * mat.beta * E * Js * D[:, 0, 0] ** 2)
+    shear = jnp.sum(geo.wdet * mat.beta * 4.0 * mat.mu * Js * (D[:, 0, 1] ** 2 + D[:, 0, 2] ** 2))
+    return total, axial, shear
 
 
 def element_viscous_residual(q, qdot, geo, mat: Material, eps=None):

@@ -104,6 +104,10 @@ def test_steady_shapes_of_the_stored_state_and_the_rod_model():
         pw = np.array(prof[name]["power"])
         assert np.all(pw > 0) and np.allclose(pw, pw[::-1], rtol=1e-3), name
     assert np.all(np.array(prof["3D"]["power"]) > np.array(prof["rod"]["power"]))
+    # the rod-like part (E D_00^2 + 4 mu (D_01^2 + D_02^2)) bounds the 3D density from
+    # below at every point (E is lambda tr^2 + 2 mu D:D minimised over the lateral rates)
+    rod_like, section = np.array(prof["3D"]["rod_like"]), np.array(prof["3D"]["section"])
+    assert np.all(section > 0) and np.all(rod_like > section)
 
 
 def test_the_3d_sections_swell_as_the_rod_models_section_swelling_says():

@@ -128,7 +128,10 @@ def dissipation_profile(scene: Scene, state, n_elements: int = 60, bins: int = 1
     of ``bins`` equal lengths, for a stored 3D state (as in `steady_shapes`; by each
     element's reference axial position) and for the rod model's steady rolling of the
     same scene at ``n_elements`` (by element centre, each interior node's bending
-    shared by its two elements), with each model's total and spin. Where the totals differ, this says where."""
+    shared by its two elements), with each model's total and spin; the 3D power also
+    split into the part a rod can have (axial stretch and shear rates) and the
+    section's in-plane rest (`fem3d.kernels.element_viscous_split`). Where the totals
+    differ, this says where."""
     import jax
     import jax.numpy as jnp
 
@@ -148,7 +151,8 @@ def dissipation_profile(scene: Scene, state, n_elements: int = 60, bins: int = 1
     st, _ = transfer_state(state, scene, model)
     X = model.mesh.p.T
     s3 = (X[model.mesh.t].mean(axis=0)[:, 0] - X[:, 0].min()) / scene.rod.length
-    p3 = binned(s3, model.viscous_power(st))
+    split = model.viscous_power_split(st)
+    p3 = binned(s3, split["total"])
 
     sc = with_updates(scene, {"rod_model.n_elements": n_elements})
     sol = solve_steady(sc, check_stability=False)
@@ -165,17 +169,22 @@ def dissipation_profile(scene: Scene, state, n_elements: int = 60, bins: int = 1
     pr = binned((np.arange(N) + 0.5) / N, per_element)
     return {"edges": edges.tolist(),
             "3D": {"power": p3.tolist(), "total": float(p3.sum()),
-                   "spin_rate": float(model.spin(st.u, st.v))},
+                   "spin_rate": float(model.spin(st.u, st.v)),
+                   # the part of it a rod can have (axial stretch and shear rates)
+                   "rod_like": binned(s3, split["axial"] + split["axial_shear"]).tolist(),
+                   "section": binned(s3, split["section"]).tolist()},
             "rod": {"power": pr.tolist(), "total": float(pr.sum()),
                     "spin_rate": float(sol.spin_rate)}}
 
 
 def print_dissipation(prof: dict) -> None:
     a, b, e = prof["3D"], prof["rod"], prof["edges"]
-    print(f"{'s/L':>11s} {'3D (uW)':>9s} {'rod (uW)':>9s} {'3D / rod':>9s}")
+    print(f"{'s/L':>11s} {'3D (uW)':>9s} {'rod-like':>9s} {'section':>9s} {'rod (uW)':>9s} "
+          f"{'3D / rod':>9s}")
     for i in range(len(e) - 1):
         pa, pb = a["power"][i] * 1e6, b["power"][i] * 1e6
-        print(f"{e[i]:5.2f}-{e[i + 1]:4.2f} {pa:9.2f} {pb:9.2f} {pa / pb:9.3f}")
+        print(f"{e[i]:5.2f}-{e[i + 1]:4.2f} {pa:9.2f} {a['rod_like'][i] * 1e6:9.2f} "
+              f"{a['section'][i] * 1e6:9.2f} {pb:9.2f} {pa / pb:9.3f}")
     print(f"total: 3D {a['total'] * 1e6:.1f} uW at {a['spin_rate']:.4f} rad/s, rod "
           f"{b['total'] * 1e6:.1f} uW at {b['spin_rate']:.4f} rad/s")
 
