@@ -161,15 +161,13 @@ def free_rod_creep(amplitudes=(-0.01, -0.19), times=(0.004, 0.008, 0.012, 0.02, 
     """Curvature (1/m) of the middle half of a free lit rod against time in the
     rod model and fem3d (MeshResolution(16, 2, 12)); prints and returns rows
     (amplitude, t, rod, fem3d)."""
-    from rodmodel.measures import circle_radius
     from rodmodel.scene import Scene, scene_from_dict, scene_to_dict, with_updates
     from rodmodel.simulation import simulate as simulate_rod
 
     from .simulate import simulate as simulate_fem
 
-    def curvature(c):  # of the middle half, in the x-z plane
-        m = c.shape[0]
-        return 1.0 / circle_radius(c[m // 4: m - m // 4][:, [0, 2]])
+    def curvature(c):  # of the middle half (1/m)
+        return 1e3 * _shape_row("", c)["middle_curvature_per_mm"]
 
     rows = []
     for amp in amplitudes:
@@ -197,26 +195,22 @@ def free_rod_creep(amplitudes=(-0.01, -0.19), times=(0.004, 0.008, 0.012, 0.02, 
 def _shape_row(model: str, x, ground_normal=None) -> dict:
     """Figures of a static centreline x (M, 3), m: chord (mm), curvature of the
     middle half (least-squares circle in its best-fit plane) and mean curvature
-    of the first and last millimetre (turning angle per length), 1/mm; with a
-    ground normal, the middle's and the ends' height above z = 0 (mm)."""
-    from rodmodel.measures import circle_radius
+    of the first and last millimetre (turning angle per length, the two ends
+    averaged), 1/mm; with a ground normal, the middle's and the ends' height above
+    z = 0 (mm)."""
+    from rodmodel.measures import circle_radius, curvature_radius_3d
 
     x = np.asarray(x)
     m = x.shape[0]
     mid = x[m // 4: m - m // 4]
     mid = mid - mid.mean(0)
     plane = np.linalg.svd(mid, full_matrices=False)[2][:2]
-    seg = np.diff(x, axis=0)
-    ds = np.linalg.norm(seg, axis=1)
-    t = seg / ds[:, None]
-    turn = np.arccos(np.clip((t[1:] * t[:-1]).sum(1), -1.0, 1.0))
-    s = np.cumsum(ds)[:-1]
-    length = float(ds.sum())
-    ends = (s < 1e-3) | (s > length - 1e-3)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(x, axis=0), axis=1))])
+    ends = (x[s <= 1e-3 + 1e-12], x[s >= s[-1] - 1e-3 - 1e-12])
     row = dict(model=model, chord_mm=1e3 * float(np.linalg.norm(x[-1] - x[0])),
                middle_curvature_per_mm=1e-3 / circle_radius(mid @ plane.T),
-               end_curvature_per_mm=1e-3 * float(turn[ends].sum() / (0.5 * (
-                   ds[1:] + ds[:-1]))[ends].sum()))
+               end_curvature_per_mm=1e-3 * float(np.mean(
+                   [1.0 / curvature_radius_3d(e) for e in ends])))
     if ground_normal is not None:
         h = x @ np.asarray(ground_normal)
         row.update(middle_height_mm=1e3 * float(h[m // 2]),

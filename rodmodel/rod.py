@@ -369,6 +369,16 @@ def _elastic_energy(sig_e, kap_e, stiff, p: RodParams):
     return 0.5 * p.l0 * (jnp.sum(n * sig_e) + jnp.sum(m * kap_e))
 
 
+def strain_rates(y, p: RodParams):
+    """Unit quaternions (N, 4), strains (sigma (N,3), kappa (N-1,3)) and their rates
+    (1/s, 1/(m s)) of an SI state y (N+1, W): `strains` and its JVP along (v, omega)."""
+    N = p.n
+    qn = rot.normalize(y[:N, Q])
+    fn = lambda xx, ph: strains(xx, qn, ph, p)  # noqa: E731
+    strain, rate = jax.jvp(fn, (y[:, X], jnp.zeros((N, 3))), (y[:, V], y[:N, W]))
+    return qn, strain, rate
+
+
 def viscous_power(dsig, dkap, stiff, p: RodParams):
     """Kelvin-Voigt dissipation (W) of the strain rates (dsig (N,3), dkap (N-1,3), the
     shapes of `strains`): its stretch and shear part per element (N,) and its bending
@@ -393,12 +403,9 @@ def power_budget(t, y_s, p: RodParams):
     """
     y = to_si(y_s, p)
     N = p.n
-    x, v = y[:, X], y[:, V]
-    q_raw, w = y[:N, Q], y[:N, W]
-    qn = rot.normalize(q_raw)
+    x, v, w = y[:, X], y[:, V], y[:N, W]
     zero = jnp.zeros((N, 3))
-    fn = lambda xx, ph: strains(xx, qn, ph, p)  # noqa: E731
-    (sig, kap), (dsig, dkap) = jax.jvp(fn, (x, zero), (v, w))
+    qn, (sig, kap), (dsig, dkap) = strain_rates(y, p)
 
     if p.has_lag:  # the material's lagged eigenstrain is a state with its own rate
         mean, kstar = lagged_eigenstrain(y, p)
@@ -417,20 +424,19 @@ def power_budget(t, y_s, p: RodParams):
         def field_energy(tt, phi):
             mean, kstar, stiff = section_law(
                 tt, rot.to_matrix(rot.multiply(qn, rot.small_rotation(phi))), p)
-            return _elastic_energy(*elastic_strains(sig, kap, mean, kstar), stiff, p), stiff
+            return _elastic_energy(*elastic_strains(sig, kap, mean, kstar), stiff, p), (
+                stiff, mean)
 
-        _, stimulus, stiff = jax.jvp(field_energy, (t, zero), (jnp.ones_like(t), w),
-                                     has_aux=True)
+        _, stimulus, (stiff, mean) = jax.jvp(field_energy, (t, zero), (jnp.ones_like(t), w),
+                                             has_aux=True)
     viscous = sum(jnp.sum(part) for part in viscous_power(dsig, dkap, stiff, p)) \
         if p.has_damping else jnp.zeros(())
     contact = jnp.zeros(())
     if p.has_ground:
-        # with section swelling the radius follows the field; the work of its rate
-        # (zero in steady rolling, where the field is steady under each section) is
-        # not in this budget
-        acting = (lagged_eigenstrain(y, p)[0] if p.has_lag
-                  else section_law(t, rot.to_matrix(qn), p)[0]) if p.swelling else None
-        fc, cc = ground_contact(x, v, rot.to_matrix(qn), w, p, contact_radius(acting, p))
+        # with section swelling the radius follows the acting mean eigenstrain; the work
+        # of its rate (zero in steady rolling, where the field is steady under each
+        # section) is not in this budget
+        fc, cc = ground_contact(x, v, rot.to_matrix(qn), w, p, contact_radius(mean, p))
         contact = jnp.sum(fc * v) + jnp.sum(cc * w)
     push = jnp.sum(p.node_mass * (v @ push_acceleration(t, p)))
     return dict(stimulus=stimulus, viscous=viscous, contact=contact, push=push)

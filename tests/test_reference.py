@@ -122,6 +122,8 @@ def test_the_3d_sections_swell_as_the_rod_models_section_swelling_says():
 
     from fem3d.mesh import cylinder_mesh
     from rodmodel import rod
+    from rodmodel.scene import effective_depth
+    from rodmodel.stimulus import section_factors
 
     state = np.load(Path(__file__).parents[1] / "validation" / "states"
                     / "light-angle-medium.npz")
@@ -145,6 +147,9 @@ def test_the_3d_sections_swell_as_the_rod_models_section_swelling_says():
     frame = jnp.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     mean, _, _ = rod.section_law(t_full, jnp.tile(frame, (p.n, 1, 1)), p)
     swollen = float(rod.contact_radius(mean, p)[p.n // 2])
-    assert swollen / R == pytest.approx(1.0463, abs=1e-3)  # 1 + 0.5 * 0.19 * m(1)
+    src = scene.stimulus[0]
+    m1 = float(section_factors(effective_depth(src, scene.rod) / R)[0][0])  # m(z = d/R)
+    assert swollen == pytest.approx(R * (1 - scene.rod.stimulus_poisson_ratio
+                                         * src.amplitude * m1), rel=1e-9)
     assert arm == pytest.approx(swollen, rel=5e-3)
     assert abs(arm / R - 1.0) > 0.04

@@ -132,7 +132,6 @@ def dissipation_profile(scene: Scene, state, n_elements: int = 60, bins: int = 1
     split into the part a rod can have (axial stretch and shear rates) and the
     section's in-plane rest (`fem3d.kernels.element_viscous_split`). Where the totals
     differ, this says where."""
-    import jax
     import jax.numpy as jnp
 
     from fem3d.simulate import build_model, checkpoint_mesh, transfer_state
@@ -157,11 +156,8 @@ def dissipation_profile(scene: Scene, state, n_elements: int = 60, bins: int = 1
     sc = with_updates(scene, {"rod_model.n_elements": n_elements})
     sol = solve_steady(sc, check_stability=False)
     p = rod.make_params(sc)
-    y = jnp.asarray(sol.state)
     N = p.n
-    qn = rot.normalize(y[:N, rod.Q])
-    (_, _), (dsig, dkap) = jax.jvp(lambda xx, ph: rod.strains(xx, qn, ph, p),
-                                   (y[:, rod.X], jnp.zeros((N, 3))), (y[:, rod.V], y[:N, rod.W]))
+    qn, _, (dsig, dkap) = rod.strain_rates(jnp.asarray(sol.state), p)
     stiff = rod.section_law(steady_time(sc), rot.to_matrix(qn), p)[2]
     stretch, bend = (np.asarray(a) for a in rod.viscous_power(dsig, dkap, stiff, p))
     # each interior node's bending power half to either of its elements
