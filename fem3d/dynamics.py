@@ -216,8 +216,10 @@ def _dyn_system(visc: bool, eps_jacobian: bool):
     viscous: the viscous stress is measured in the eigenstrained configuration).
 
     The viscous part is structured like the elastic one: per quadrature point
-    P_v(H, c (H - H_n) + W, eps) (:func:`fem3d.kernels.viscous_piola`) with its
-    9 x 9 total derivative from jax.jacfwd, contracted with the shape gradients
+    P_v(H, c (H - H_n) + W, eps; tr) (:func:`fem3d.kernels.viscous_piola` at the
+    element's mean volumetric rate tr, B-bar) with its 9 x 9 derivative at fixed tr
+    from jax.jacfwd, contracted with the shape gradients, plus the rank-one part
+    through tr: (sum_q wdet B_q dP_q/dtr) (x) (sum_p wdet B_p dtr_p/dH_p) / volume
     (same result as :func:`fem3d.kernels.element_viscous_residual` and its
     jacfwd, much cheaper)."""
     def system(q, geo, eargs, params):
@@ -232,18 +234,29 @@ def _dyn_system(visc: bool, eps_jacobian: bool):
             Hn = jnp.einsum("ai,qak->qik", qn, B)
             W = jnp.einsum("ai,qak->qik", w, B)
             I = jnp.eye(3)
-            pv = lambda H_, Hn_, W_, e_: kn.viscous_piola(I + H_, c * (H_ - Hn_) + W_, e_, mat)
-            P = jax.vmap(pv)(H, Hn, W, eps)
-            D = jax.vmap(jax.jacfwd(pv))(H, Hn, W, eps)  # (nq, 3, 3, 3, 3)
             wd = geo.wdet
+            vol = jnp.sum(wd)
+            pv = lambda H_, Hn_, W_, e_, t_: kn.viscous_piola(  # noqa: E731
+                I + H_, c * (H_ - Hn_) + W_, e_, mat, t_)
+            trace = lambda H_, Hn_, W_, e_: kn.natural_rate_trace(  # noqa: E731
+                I + H_, c * (H_ - Hn_) + W_, e_, mat.nu_s)
+            tr = jnp.sum(wd * jax.vmap(trace)(H, Hn, W, eps)) / vol * jnp.ones_like(eps)
+            P = jax.vmap(pv)(H, Hn, W, eps, tr)
+            D = jax.vmap(jax.jacfwd(pv))(H, Hn, W, eps, tr)  # (nq, 3, 3, 3, 3)
+            dP_dtr = jax.vmap(jax.jacfwd(pv, argnums=4))(H, Hn, W, eps, tr)  # (nq, 3, 3)
+            dtr_dH = jax.vmap(jax.jacfwd(trace))(H, Hn, W, eps)  # (nq, 3, 3)
+            G = jnp.einsum("q,qik,qak->ai", wd, dP_dtr, B)
             rv = jnp.einsum("q,qik,qak->ai", wd, P, B)
-            Kv = jnp.einsum("q,qak,qikjl,qbl->aibj", wd, B, D, B)
+            Kv = (jnp.einsum("q,qak,qikjl,qbl->aibj", wd, B, D, B)
+                  + jnp.einsum("ai,bj->aibj", G, jnp.einsum("q,qjl,qbl->bj", wd, dtr_dH, B) / vol))
             n = 3 * kn.N_Q
             r = r + rv.reshape(n)
             K = K + Kv.reshape(n, n)
             if eps_jacobian:
-                De = jax.vmap(jax.jacfwd(pv, argnums=3))(H, Hn, W, eps)  # (nq, 3, 3)
-                Ev = jnp.einsum("q,qik,qak->aiq", wd, De, B).reshape(n, -1)
+                De = jax.vmap(jax.jacfwd(pv, argnums=3))(H, Hn, W, eps, tr)  # (nq, 3, 3)
+                dtr_de = jax.vmap(jax.grad(trace, argnums=3))(H, Hn, W, eps)  # (nq,)
+                Ev = (jnp.einsum("q,qik,qak->aiq", wd, De, B)
+                      + jnp.einsum("ai,q->aiq", G, wd * dtr_de / vol)).reshape(n, -1)
                 rest = (rest[0] + Ev,) + rest[1:]
         return (r, K) + rest
     return system
@@ -282,6 +295,18 @@ def _viscous_forces(q, qd, geometry, mat, eps):
 def _viscous_split(q, qd, geometry, mat, eps):
     return jax.vmap(kn.element_viscous_split, in_axes=(0, 0, 0, None, 0))(
         q, qd, geometry, mat, eps)
+
+
+@jax.jit
+def _viscous_stresses(q, qd, geometry, mat, eps):
+    """The Kelvin-Voigt first Piola stress at each quadrature point (ne, nq, 3, 3) and
+    its uniaxial part (:func:`kernels.uniaxial_viscous_piola`)."""
+    def one(q, qd, geo, e):
+        F = kn.deformation_gradient(q, geo.B)
+        Fdot = jnp.einsum("ai,qak->qik", qd, geo.B)
+        return (kn.element_viscous_piola(F, Fdot, e, mat, geo.wdet),
+                kn.uniaxial_viscous_piola(F, Fdot, e, mat))
+    return jax.vmap(one)(q, qd, geometry, eps)
 
 
 class DynamicModel:
@@ -487,6 +512,45 @@ class DynamicModel:
             q, qd, self.geometry, self.mat, jnp.asarray(state.eps)))
         return dict(total=total, axial=axial, axial_shear=shear,
                     section=total - axial - shear)
+
+    def section_moments(self, state: "DynState") -> dict:
+        """The stress couples the rod's cross-sections carry (N m, lab frame) at the
+        Gauss stations along it: at each station, sum over its quadrature points of
+        (x - c) x P e_x dA, the moment about the section's current centre c of the
+        traction on the reference cross-section (normal e_x, area element dA = wdet /
+        (h / 2) for the 2-point rule along an element of length h). Returns s (ns,)
+        (station's reference position / L), centre and axis (ns, 3), and the moments
+        (ns, 3) of the elastic stress (as the elements carry it, F-bar),
+        of the Kelvin-Voigt stress and of its uniaxial part beta E D_00
+        (:func:`kernels.uniaxial_viscous_piola`): what a rod's section law would
+        give for the same fibre rates."""
+        u = jnp.asarray(state.u)
+        eps = jnp.asarray(state.eps)
+        P_el = np.asarray(kn.quadrature_stress(u, state.modes.alpha, self.geometry,
+                                               self.edofs, eps, self.mat))
+        if self.visc:
+            q, qd = self._element_rates(state)
+            P_v, P_u = (np.asarray(a) for a in _viscous_stresses(q, qd, self.geometry,
+                                                                    self.mat, eps))
+        else:
+            P_v = P_u = np.zeros_like(P_el)
+        xe = self.positions(state.u)[self.mesh.t.T]
+        xq = np.einsum("qa,eai->eqi", self.N, xe)
+        c, d = (np.asarray(a) for a in self.sections(jnp.asarray(xq)))
+        h = np.ptp(self.mesh.p[0][self.mesh.t], axis=0)
+        dA = self.geometry_np.wdet / (0.5 * h[:, None])
+        arm = xq - c[self.station]
+        st = self.station.ravel()
+
+        def moment(P):
+            return np.stack([np.bincount(st, weights=m, minlength=self.n_stations) for m in
+                             (np.cross(arm, P[..., :, 0]) * dA[..., None]).reshape(-1, 3).T],
+                            axis=-1)
+
+        s = np.bincount(st, weights=self.s_frac.ravel(), minlength=self.n_stations) / \
+            np.bincount(st, minlength=self.n_stations)
+        return dict(s=s, centre=c, axis=d, elastic=moment(P_el), viscous=moment(P_v),
+                    viscous_uniaxial=moment(P_u))
 
     def power_budget(self, state: "DynState") -> dict:
         """Where the mechanical energy comes from and goes at one state (W),

@@ -43,7 +43,9 @@ Conventions (SI units; shapes use ne = elements, nq = 8 quadrature points):
   a fibre of eigenstretch lambda_s: 0.44 beta on the surface of the paper's
   rods lit at alpha_t0 = -0.19 (a free lit rod then bent 25% faster than the
   rod model and the 3D light-angle rod rolled 3x faster); at small eigenstrain
-  the two are the same.
+  the two are the same.  The volumetric part of Dbar is the element's mean
+  (B-bar, :func:`element_viscous_piola`; since 2026-12-14), as F-bar treats the
+  elastic volume ratio: pointwise, the viscous stress locked in bending.
 * Tangents come from JAX (hessian of the element energy / jacfwd of the
   element residual), never from finite differences.
 """
@@ -68,7 +70,7 @@ __all__ = [
     "element_geometry", "element_dofs", "sparse_pattern", "quadrature_points",
     "deformation_gradient", "stimulus_stretch", "strain_energy_density",
     "element_energy", "element_elastic_system", "element_elastic_residual", "jacfwd_system", "element_viscous_residual",
-    "viscous_piola",
+    "viscous_piola", "element_viscous_piola", "uniaxial_viscous_piola",
     "make_assembler", "det3", "assemble_elastic", "to_csr", "gravity_load",
     "first_piola", "zero_alpha", "ModeState", "zero_state", "N_MODES", "quadrature_deformation",
     "quadrature_stress", "assemble_elastic_plain",
@@ -388,15 +390,57 @@ def natural_strain_rate(F, Fdot, eps, nu_s):
     return inv[..., :, None] * Ed * inv[..., None, :], inv, Js
 
 
-def viscous_piola(F, Fdot, eps, mat: Material):
+def _natural_to_piola(F, Sb, inv, Js):
+    """First Piola stress F S (..., 3, 3) of a second Piola stress Sb given in the
+    natural configuration, S = J_s F_s^-1 Sb F_s^-T (diag(F_s^-1) inv, J_s Js)."""
+    S = (Js[..., None, None] * inv[..., :, None]) * Sb * inv[..., None, :]
+    return jnp.einsum("...ik,...kl->...il", F, S)
+
+
+def viscous_piola(F, Fdot, eps, mat: Material, tr_mean=None):
     """Kelvin-Voigt first Piola stress F S_v (..., 3, 3) (Pa) at points with
     deformation gradient F, its rate Fdot (1/s) and eigenstrain eps (...)
-    (module doc: the total strain rate in the natural configuration)."""
+    (module doc: the total strain rate in the natural configuration).  With
+    ``tr_mean`` (broadcastable to eps) the volumetric part of the rate is that
+    mean (B-bar, :func:`element_viscous_piola`): Sbar_v = beta (K tr_mean I +
+    2 mu dev D), K = lam + 2 mu / 3; without it the point's own."""
     Db, inv, Js = natural_strain_rate(F, Fdot, eps, mat.nu_s)
     tr = jnp.trace(Db, axis1=-2, axis2=-1)
-    Sb = mat.beta * (mat.lam * tr[..., None, None] * jnp.eye(3) + 2.0 * mat.mu * Db)
-    Sv = (Js[..., None, None] * inv[..., :, None]) * Sb * inv[..., None, :]
-    return jnp.einsum("...ik,...kl->...il", F, Sv)
+    if tr_mean is None:
+        Sb = mat.beta * (mat.lam * tr[..., None, None] * jnp.eye(3) + 2.0 * mat.mu * Db)
+    else:
+        K = mat.lam + 2.0 * mat.mu / 3.0
+        dev = Db - (tr / 3.0)[..., None, None] * jnp.eye(3)
+        Sb = mat.beta * (K * jnp.asarray(tr_mean)[..., None, None] * jnp.eye(3) + 2.0 * mat.mu * dev)
+    return _natural_to_piola(F, Sb, inv, Js)
+
+
+def natural_rate_trace(F, Fdot, eps, nu_s):
+    """tr of :func:`natural_strain_rate` (...) (1/s): the volumetric rate."""
+    return jnp.trace(natural_strain_rate(F, Fdot, eps, nu_s)[0], axis1=-2, axis2=-1)
+
+
+def element_viscous_piola(F, Fdot, eps, mat: Material, wdet):
+    """The Kelvin-Voigt stress (nq, 3, 3) an element carries: :func:`viscous_piola`
+    with the volumetric rate replaced by its element mean (weights wdet (nq,)), as
+    F-bar does for the elastic stress.  Why: pointwise, the hex's parasitic volumetric
+    rates in bending meet lam (9 mu at nu = 0.45) and the viscous stress locks, as the
+    elastic one did before F-bar: on Saint-Venant's pure bending the pointwise law's
+    viscous couple is 1.093 times beta E I kdot (16x2x8, nu = 0.45), this one's 1.026
+    (the elastic couple's, F-bar: 1.026)."""
+    tr = natural_rate_trace(F, Fdot, eps, mat.nu_s)
+    return viscous_piola(F, Fdot, eps, mat, jnp.sum(wdet * tr) / jnp.sum(wdet))
+
+
+def uniaxial_viscous_piola(F, Fdot, eps, mat: Material):
+    """The part of :func:`viscous_piola` a rod's section law has: the fibre stress
+    beta E D_00 along the reference axis of the natural configuration alone (what
+    the viscous stress would be if the lateral rates were -nu D_00, the uniaxial
+    stress state both of the rod model's section laws assume)."""
+    Db, inv, Js = natural_strain_rate(F, Fdot, eps, mat.nu_s)
+    E = mat.mu * (3.0 * mat.lam + 2.0 * mat.mu) / (mat.lam + mat.mu)
+    Sb = jnp.zeros_like(Db).at[..., 0, 0].set(mat.beta * E * Db[..., 0, 0])
+    return _natural_to_piola(F, Sb, inv, Js)
 
 
 def element_viscous_split(q, qdot, geo, mat: Material, eps):
@@ -407,7 +451,8 @@ def element_viscous_split(q, qdot, geo, mat: Material, eps):
     section's in-plane straining, which a rod's rigid sections cannot have."""
     F = deformation_gradient(q, geo.B)
     Fdot = jnp.einsum("ai,qak->qik", qdot, geo.B)
-    total = jnp.sum(geo.wdet * jnp.einsum("qij,qij->q", viscous_piola(F, Fdot, eps, mat), Fdot))
+    P = element_viscous_piola(F, Fdot, eps, mat, geo.wdet)
+    total = jnp.sum(geo.wdet * jnp.einsum("qij,qij->q", P, Fdot))
     D, _, Js = natural_strain_rate(F, Fdot, eps, mat.nu_s)
     E = mat.mu * (3.0 * mat.lam + 2.0 * mat.mu) / (mat.lam + mat.mu)
     axial = jnp.sum(geo.wdet * mat.beta * E * Js * D[:, 0, 0] ** 2)
@@ -421,13 +466,13 @@ def element_viscous_residual(q, qdot, geo, mat: Material, eps=None):
     F from q and Fdot = qdot^T B (qdot (11, 3) in m/s, including the mode
     rates), geo one element's :class:`ElementGeometry`, eps (nq,) the material
     eigenstrain (None: zero); the force is r[a, i] = sum_q wdet P_v[q, i, K]
-    B[q, a, K] with P_v = :func:`viscous_piola`.  Its power qdot . r is the
+    B[q, a, K] with P_v = :func:`element_viscous_piola`.  Its power qdot . r is the
     element's dissipation (W), >= 0."""
     B, wdet = geo.B, geo.wdet
     F = deformation_gradient(q, B)
     Fdot = jnp.einsum("ai,qak->qik", qdot, B)
     eps = jnp.zeros(B.shape[0]) if eps is None else eps
-    P = viscous_piola(F, Fdot, eps, mat)
+    P = element_viscous_piola(F, Fdot, eps, mat, wdet)
     return jnp.einsum("q,qil,qal->ai", wdet, P, B)
 
 

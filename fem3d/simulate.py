@@ -44,6 +44,7 @@ from rodmodel.scene import Scene, SceneError, ground_frame
 
 __all__ = ["Fem3dResult", "Fem3dError", "build_model", "simulate", "check_supported",
            "settings", "write_run", "lab_mesh", "transfer_state", "export_state",
+           "stored_state",
            "checkpoint_mesh"]
 
 _POWER_KEYS = ("stimulus", "viscous", "contact", "push")
@@ -321,24 +322,62 @@ def transfer_state(source, scene: Scene, model):
 
 #: what :func:`transfer_state` reads from a checkpoint
 _START_KEYS = ("t", "u", "v", "a", "eps", "mesh", "rod_length", "rod_radius")
+#: what :func:`stored_state` also needs to rebuild the state exactly on its own mesh
+_EXACT_KEYS = ("mode_alpha", "mode_v", "G")
 
 
 def export_state(source, path) -> Path:
     """Write the part of a 3D run's last checkpoint that another run can start
-    from (``start_from=path``): time, displacement and velocity (float64),
-    acceleration and eigenstrain (float32: both only seed quantities that relax
-    over the first steps), mesh and rod size; compressed, ~1/25 of the checkpoint
-    (the modes' sensitivities and the records stay behind)."""
+    from (``start_from=path``) and that :func:`stored_state` rebuilds exactly on
+    its own mesh: time, displacement, velocity, the incompatible modes' amplitudes
+    and rates, and the contact's stick anchors (float64); acceleration, force and
+    eigenstrain (float32: seed quantities that relax over the first steps, or
+    are recomputed); mesh and rod size; compressed, ~1/10 of the checkpoint (the
+    modes' sensitivities and accelerations and the records stay behind)."""
     d = dict(np.load(_checkpoint_path(source), allow_pickle=False))
-    missing = [k for k in _START_KEYS if k not in d]
+    missing = [k for k in _START_KEYS + _EXACT_KEYS if k not in d]
     if missing:
         raise SceneError(f"export_state: {source} lacks {missing}; resume it once with "
                          "this version so that its checkpoint names its mesh")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(path, **{k: d[k].astype(np.float32) if k in ("a", "eps") else d[k]
-                                 for k in _START_KEYS})
+    keys = _START_KEYS + _EXACT_KEYS + (("contact_tau",) if "contact_tau" in d else ())
+    np.savez_compressed(path, **{k: d[k].astype(np.float32) if k in ("a", "eps", "G")
+                                 else d[k] for k in keys})
     return path
+
+
+def stored_state(source, scene: Scene, model):
+    """A stored 3D state (a run directory, its checkpoint, or an
+    :func:`export_state` file) as a :class:`fem3d.dynamics.DynState` of
+    ``model``: ``(DynState, exact)``.  On the source's own mesh, and where it
+    carries the incompatible modes and their rates, it is the run's state
+    itself (``exact`` True), which is what a diagnosis of its stresses and
+    dissipation needs; otherwise it is carried over by :func:`transfer_state`,
+    whose modes are re-solved for elastic equilibrium (a rolling rod's are
+    rate-dominated: re-solved, the 16x1x14 light-angle state dissipates 492.7
+    against its own 444.9 uW, the section's in-plane part 85.9 against 37.3)."""
+    from .dynamics import DynState
+
+    ck = _checkpoint_path(source)
+    if not ck.exists():
+        raise SceneError(f"no 3D state at {ck}; give a 3D run directory, its checkpoint.npz "
+                         "or a state file of fem3d.simulate.export_state")
+    with np.load(ck, allow_pickle=False) as f:
+        d = {k: f[k] for k in f.files}
+    same = d["u"].shape == (model.ndof,) and np.allclose(
+        lab_mesh(scene, checkpoint_mesh(ck, d))[1].p, model.mesh.p, rtol=0,
+        atol=1e-9 * scene.rod.radius)
+    if same and all(k in d for k in _EXACT_KEYS) and (
+            model.contact is None or "contact_tau" in d):
+        d = {k: np.asarray(v, dtype=np.float64) for k, v in d.items()
+             if np.issubdtype(np.asarray(v).dtype, np.number)}
+        # an exported state leaves out what it can rebuild: the modes were solved at u,
+        # and their acceleration only seeds the integrator
+        d.setdefault("mode_u", d["u"])
+        d.setdefault("mode_a", np.zeros_like(d["mode_v"]))
+        return DynState.from_arrays(d, model.ne), True
+    return transfer_state(source, scene, model)[0], False
 
 
 def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,

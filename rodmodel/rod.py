@@ -389,6 +389,21 @@ def viscous_power(dsig, dkap, stiff, p: RodParams):
             p.beta * p.l0 * jnp.sum(m * dkap, axis=-1))
 
 
+def section_resultants(t, y_s, p: RodParams):
+    """The stress resultants of the section law at one state, in the material frames:
+    elastic n (N,3) (N) and m (N-1,3) (N m), S (sigma - sigma*) and B (kappa - kappa*),
+    and viscous, beta S dsigma/dt and beta B dkappa/dt (with the finite law its
+    stiffness); m at the interior nodes where kappa lives."""
+    y = to_si(y_s, p)
+    qn, (sig, kap), (dsig, dkap) = strain_rates(y, p)
+    mean, kstar, stiff = section_law(t, rot.to_matrix(qn), p)
+    if p.has_lag:
+        mean, kstar = lagged_eigenstrain(y, p)
+    n_el, m_el = section_stresses(*elastic_strains(sig, kap, mean, kstar), stiff, p)
+    n_v, m_v = section_stresses(p.beta * dsig, p.beta * dkap, stiff, p)
+    return dict(n_elastic=n_el, m_elastic=m_el, n_viscous=n_v, m_viscous=m_v)
+
+
 def power_budget(t, y_s, p: RodParams):
     """Where the mechanical energy comes from and goes, at one state (W):
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import tomllib
 from dataclasses import dataclass, field, fields, is_dataclass
 from importlib import resources
@@ -376,6 +377,8 @@ def _section_from_dict(cls, d, path: str):
         elif f.type == "int":
             if isinstance(v, float) and v.is_integer():
                 v = int(v)
+            if isinstance(v, numbers.Integral) and not isinstance(v, bool):
+                v = int(v)  # numpy integers from a computed update
             if isinstance(v, bool) or not isinstance(v, int):
                 raise SceneError(f"{fp}: expected an integer, got {v!r}")
             kw[f.name] = v

@@ -228,3 +228,45 @@ def test_power_budget_closes_in_3d():
     assert drive > 0 and np.all(P["viscous"] >= 0)
     assert np.abs(P["contact"]).max() > 0.01 * np.abs(net).max()  # the ground takes part
     assert np.abs((np.array(E) - E[0]) - work).max() < 0.005 * drive  # measured 3e-4
+
+
+def test_section_moments_of_saint_venant_bending_and_its_rate():
+    """DynamicModel.section_moments against a closed form: Saint-Venant's pure bending
+    field (u_x = -k x z, u_y = nu k y z, u_z = k x^2 / 2 + nu k (z^2 - y^2) / 2, the
+    exact linear-elastic solution, stress sigma_xx = -E k z alone) imposed on a short
+    rod (nu = 0.45), with the same field at rate kdot as its velocity. Every station
+    carries the couple -E I k about y (I of the O-grid's polygon) within 3% (the hexes'
+    own bending error, +2.6% on this mesh); the viscous couple is beta kdot / k times
+    the elastic one to 1e-6 (the element's Kelvin-Voigt stress, B-bar, is beta times
+    its elastic stress, F-bar: pointwise it locked, 1.093 against 1.026), and the
+    uniaxial part beta E D_00 alone is -beta E I kdot to 1e-4 (the fibre rates are the
+    field's)."""
+    import dataclasses
+
+    from fem3d.mesh import polygon_section
+    from fem3d.simulate import build_model
+    from rodmodel.scene import Scene, with_updates
+
+    scene = with_updates(Scene(), {"rod.length": "4 mm", "rod.diameter": "1 mm",
+                                   "rod.poisson_ratio": 0.45, "ground.enabled": False,
+                                   "ground.gravity": 0.0, "damping.time": 0.05})
+    scene = dataclasses.replace(scene, stimulus=())
+    model, _ = build_model(scene, MeshResolution(16, 2, 8))
+    R, E, nu, beta = scene.rod.radius, scene.rod.youngs_modulus, 0.45, 0.05
+    X = model.mesh.p.T
+    x, y, z = X[:, 0] - X[:, 0].mean(), X[:, 1] - X[:, 1].mean(), X[:, 2] - X[:, 2].mean()
+
+    def bending(k):
+        return np.stack([-k * x * z, nu * k * y * z,
+                         0.5 * k * x**2 + 0.5 * nu * k * (z**2 - y**2)], axis=1).ravel()
+
+    k, kdot = 1e-4 / R, 2e-3 / R
+    m = model.section_moments(model.initial_state(0.0, bending(k), bending(kdot)))
+    inertia = polygon_section(16)[1] * math.pi * R**4 / 4
+    inner = (m["s"] > 0.2) & (m["s"] < 0.8)  # away from the free end faces
+    elastic, viscous, uniaxial = (m[p][inner] for p in ("elastic", "viscous", "viscous_uniaxial"))
+    assert np.allclose(elastic[:, 1], -E * inertia * k, rtol=3e-2, atol=0)
+    assert np.allclose(viscous, beta * kdot / k * elastic, rtol=0, atol=1e-6 * np.abs(viscous).max())
+    assert np.allclose(uniaxial[:, 1], -beta * E * inertia * kdot, rtol=1e-4, atol=0)
+    for part in (elastic, viscous, uniaxial):
+        assert np.abs(part[:, [0, 2]]).max() < 1e-3 * np.abs(part[:, 1]).max()

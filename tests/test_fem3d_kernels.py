@@ -204,3 +204,45 @@ def test_kelvin_voigt_time_is_beta_at_any_eigenstrain(eps, nu_s):
     assert np.abs(np.asarray(kn.first_piola(Fs, eps, mat))).max() < 1e-9 * E
     np.testing.assert_allclose(np.asarray(viscous), mat.beta * np.asarray(elastic),
                                rtol=1e-12, atol=1e-12 * E * mat.beta)
+
+
+def test_dynamic_element_tangent_is_the_derivative_of_its_residual(distorted):
+    """The element system the 3D dynamics assembles (elastic + Kelvin-Voigt at the
+    Newmark rate qdot = c (q - q_n) + w, the viscous stress with the element's mean
+    volumetric rate): its residual is element_elastic_residual + element_viscous_residual
+    at that rate, and its tangent and its force per unit eigenstrain are that
+    residual's derivatives (central differences; the B-bar rank-one part included),
+    on a distorted element with modes, lit at the paper's amplitude."""
+    import jax
+
+    from fem3d.dynamics import _dyn_system
+
+    model, _ = distorted
+    mat = kn.material(E, 0.45, nu_s=0.5, beta=0.07)
+    geo = kn.ElementGeometry(*(np.asarray(a)[3] for a in model.geometry_np))
+    rng = np.random.default_rng(1)
+    q = 0.02 * R * rng.standard_normal((11, 3))
+    qn = q - 1e-3 * R * rng.standard_normal((11, 3))
+    w = 0.3 * R * rng.standard_normal((11, 3))
+    eps = -0.19 * (1.0 + 0.2 * rng.uniform(-1, 1, 8))
+    c = 2.0 / 1e-3
+    system = jax.jit(lambda q_, e_: _dyn_system(True, True)(q_, geo, (e_, qn, w), (mat, c))[:3])
+    r, K, Ee = (np.asarray(a) for a in system(q, eps))
+
+    ref = (kn.element_elastic_residual(q, geo, eps, mat).reshape(-1)
+           + kn.element_viscous_residual(q, c * (q - qn) + w, geo, mat, eps).reshape(-1))
+    np.testing.assert_allclose(r, np.asarray(ref), rtol=0, atol=1e-10 * np.abs(r).max())
+
+    def central(f, x, h):
+        cols = []
+        for k in range(x.size):
+            d = np.zeros(x.size)
+            d[k] = h
+            d = d.reshape(x.shape)
+            cols.append((np.asarray(f(x + d)) - np.asarray(f(x - d))) / (2 * h))
+        return np.stack(cols, axis=-1)
+
+    K_fd = central(lambda x: system(x, eps)[0], q, 1e-6 * R)
+    E_fd = central(lambda e: system(q, e)[0], eps, 1e-6)
+    np.testing.assert_allclose(K, K_fd, rtol=0, atol=1e-6 * np.abs(K).max())
+    np.testing.assert_allclose(Ee, E_fd, rtol=0, atol=1e-6 * np.abs(Ee).max())

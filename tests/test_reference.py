@@ -91,8 +91,8 @@ def test_steady_shapes_of_the_stored_state_and_the_rod_model():
         h = np.array(shapes[name]["height"])
         assert np.allclose(h, h[::-1], atol=1e-3 * R), name
         assert R * 0.95 < h.min() < R * 1.1, name
-    assert shapes["3D"]["chord"] == pytest.approx(7.0531e-3, rel=1e-4)
-    assert shapes["3D"]["spin_rate"] == pytest.approx(-9.2488, rel=1e-3)
+    assert shapes["3D"]["chord"] == pytest.approx(7.0412e-3, rel=1e-4)
+    assert shapes["3D"]["spin_rate"] == pytest.approx(-9.2081, rel=1e-3)
 
     # where each dissipates (validation.compare.dissipation_profile): mirror-symmetric
     # profiles (the element and node bookkeeping), and the 3D state, which spins as
@@ -153,3 +153,68 @@ def test_the_3d_sections_swell_as_the_rod_models_section_swelling_says():
                                          * src.amplitude * m1), rel=1e-9)
     assert arm == pytest.approx(swollen, rel=5e-3)
     assert abs(arm / R - 1.0) > 0.04
+
+
+def test_the_rod_put_into_a_rigidly_moved_3d_rod_has_its_motion_and_no_strain():
+    """validation.compare.rod_state_of_3d on a 3D rod turned (2.5 rad), shifted and
+    moving rigidly (translation and spin): the rod's nodes sit on the layers' moved
+    centres with their velocities V + Omega x r, its frames are the turn applied to its
+    start frame, its body spin is R^T Omega, and its strains and strain rates vanish,
+    so it carries no stress: the closed form of a rigid motion."""
+    import dataclasses
+    import math
+
+    import jax.numpy as jnp
+
+    from fem3d.mesh import MeshResolution
+    from fem3d.simulate import build_model
+    from rodmodel import rod
+    from rodmodel import rotations as rot
+    from rodmodel.scene import Scene
+    from validation.compare import rod_state_of_3d
+
+    scene = with_updates(Scene(), {"rod.length": "4 mm", "rod.diameter": "1 mm",
+                                   "ground.enabled": False, "ground.gravity": 0.0})
+    scene = dataclasses.replace(scene, stimulus=())
+    model, _ = build_model(scene, MeshResolution(8, 1, 6))
+    a = np.array([0.3, -1.0, 0.5]) / np.linalg.norm([0.3, -1.0, 0.5])
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    Q = np.eye(3) + math.sin(2.5) * K + (1 - math.cos(2.5)) * K @ K
+    b, V, Om = np.array([1e-3, -2e-3, 0.5e-3]), np.array([1e-3, 0, -2e-3]), np.array([2.0, -1.0, 3.0])
+    X = model.mesh.p.T
+    x = X @ Q.T + b
+    state = model.initial_state(0.0, (x - X).ravel(), (V + np.cross(Om, x - b)).ravel())
+    _, p, y = rod_state_of_3d(scene, model, state)
+    N = p.n
+    layers = X.reshape(model.n_layers, -1, 3).mean(axis=1) @ Q.T + b
+    assert np.allclose(y[:, rod.X], layers, rtol=0, atol=1e-12)
+    assert np.allclose(y[:, rod.V], V + np.cross(Om, layers - b), rtol=0, atol=1e-12)
+    start = np.asarray(rot.to_matrix(jnp.asarray(rod.to_si(rod.initial_state(
+        with_updates(scene, {"rod_model.n_elements": N}), p), p)[:1, rod.Q])))[0]
+    frames = np.asarray(rot.to_matrix(jnp.asarray(y[:N, rod.Q])))
+    assert np.allclose(frames, Q @ start, rtol=0, atol=1e-12)
+    assert np.allclose(y[:N, rod.W], (Q @ start).T @ Om, rtol=0, atol=1e-10)
+    _, (sig, kap), (dsig, dkap) = rod.strain_rates(jnp.asarray(y), p)
+    for strain in (sig, kap, dsig, dkap):
+        assert np.abs(np.asarray(strain)).max() < 1e-10
+
+
+def test_the_rod_models_finite_section_law_in_the_3d_rolling_state():
+    """validation.compare.same_state on the stored medium state (its own modes): the
+    rod model with the finite section law, put into the 3D rod's kinematics (58
+    elements, one per layer), is driven as hard as the 3D rod (drive within 5%;
+    measured -3.0%) and its viscous bending moments equal the uniaxial part beta E D_00
+    of the 3D Kelvin-Voigt stress (rms within 6%; measured -3.5%): at the same fibre
+    rates both models' fibre law is the same. (The 3D rod's full viscous moment is
+    1.24x that part: the section's lateral rates, README Known discrepancies.)"""
+    from pathlib import Path
+
+    from validation.compare import same_state
+
+    state = Path(__file__).parents[1] / "validation" / "states" / "light-angle-medium.npz"
+    scene = with_updates(builtin_scene("light-angle"), {"rod_model.section_law": "finite"})
+    d = same_state(scene, state)
+    assert d["exact"] and d["n_elements"] == 58
+    assert d["spin_rate"]["rod"] == pytest.approx(d["spin_rate"]["3D"], rel=2e-3)
+    assert d["power"]["rod"]["stimulus"] == pytest.approx(d["power"]["3D"]["stimulus"], rel=5e-2)
+    assert d["rms"]["rod viscous"] == pytest.approx(d["rms"]["3D viscous uniaxial"], rel=6e-2)

@@ -76,6 +76,16 @@ def test_with_updates_aliases():
     assert s.rod.length == pytest.approx(8e-3)
 
 
+def test_an_integer_field_takes_a_numpy_integer_and_refuses_a_fraction():
+    """A count computed with numpy (e.g. a mesh's layers - 1) is an integer."""
+    import numpy as np
+
+    s = with_updates(builtin_scene("light-angle"), {"rod_model.n_elements": np.int32(58)})
+    assert s.rod_model.n_elements == 58 and type(s.rod_model.n_elements) is int
+    with pytest.raises(SceneError, match="rod_model.n_elements"):
+        with_updates(s, {"rod_model.n_elements": 12.5})
+
+
 def test_source_direction_conventions():
     s = builtin_scene("phototropic-incline")
     light = source_direction(s.stimulus[0], s.ground)

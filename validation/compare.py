@@ -90,13 +90,13 @@ def steady_shapes(scene: Scene, state, n_elements: int = 64, points: int = 11) -
     ``n_elements``): along the arc length, each section's centre height above the
     ground and the local curvature, plus chord, spin and CM speed. Where two steady
     velocities differ, this says whether the rods lie differently on the ground."""
-    from fem3d.simulate import build_model, checkpoint_mesh, transfer_state
+    from fem3d.simulate import build_model, checkpoint_mesh, stored_state
     from rodmodel.measures import local_curvature
     from rodmodel.scene import ground_frame, with_updates
     from rodmodel.steady import solve_steady
 
     model, _ = build_model(scene, checkpoint_mesh(state))  # its own mesh: no interpolation
-    st, _ = transfer_state(state, scene, model)
+    st, _ = stored_state(state, scene, model)
     c3 = model.centreline(st.u)
     v_cm = model.node_mass @ st.v.reshape(-1, 3) / model.node_mass.sum()
     # the shape only: the stability eigenvalues (a second compile) are not needed
@@ -134,7 +134,7 @@ def dissipation_profile(scene: Scene, state, n_elements: int = 60, bins: int = 1
     differ, this says where."""
     import jax.numpy as jnp
 
-    from fem3d.simulate import build_model, checkpoint_mesh, transfer_state
+    from fem3d.simulate import build_model, checkpoint_mesh, stored_state
     from rodmodel import rod
     from rodmodel import rotations as rot
     from rodmodel.scene import with_updates
@@ -147,7 +147,7 @@ def dissipation_profile(scene: Scene, state, n_elements: int = 60, bins: int = 1
         return np.bincount(k, weights=power, minlength=bins)
 
     model, _ = build_model(scene, checkpoint_mesh(state))
-    st, _ = transfer_state(state, scene, model)
+    st, _ = stored_state(state, scene, model)
     X = model.mesh.p.T
     s3 = (X[model.mesh.t].mean(axis=0)[:, 0] - X[:, 0].min()) / scene.rod.length
     split = model.viscous_power_split(st)
@@ -171,6 +171,123 @@ def dissipation_profile(scene: Scene, state, n_elements: int = 60, bins: int = 1
                    "section": binned(s3, split["section"]).tolist()},
             "rod": {"power": pr.tolist(), "total": float(pr.sum()),
                     "spin_rate": float(sol.spin_rate)}}
+
+
+def rod_state_of_3d(scene: Scene, model, state):
+    """The rod model put into a 3D state's kinematics: ``(scene, params, y)`` with y
+    the SI state (N+1, W) of a rod with one element per layer of the mesh (N =
+    layers - 1, its nodes on the layers' planes): each node at its layer's mass
+    centre with the layer's mean velocity, each element's frame the rotation that
+    carries its two layers' nodes best from the reference onto their current places
+    (the chordal mean of the layers' least-squares rotations, applied to the rod's
+    straight start frame) and its spin the layers' mean angular velocity (their
+    angular momentum about their centres over their inertia). Scenes with a response
+    time are refused: the rod's lagged eigenstrain is not read off the 3D field."""
+    import jax.numpy as jnp
+
+    from rodmodel import rod
+    from rodmodel import rotations as rot
+    from rodmodel.scene import with_updates
+
+    if scene.rod.response_time > 0:
+        raise ValueError("rod_state_of_3d: rod.response_time > 0 (the lagged eigenstrain "
+                         "is not carried over); use a scene without a response time")
+    nl, ns = model.n_layers, model.n_section_nodes
+    m = model.node_mass.reshape(nl, ns)
+    X0 = model.mesh.p.T.reshape(nl, ns, 3)
+    x = model.positions(state.u).reshape(nl, ns, 3)
+    v = np.asarray(state.v).reshape(nl, ns, 3)
+    mass = m.sum(axis=1)[:, None]
+    c = np.einsum("ln,lni->li", m, x) / mass
+    vc = np.einsum("ln,lni->li", m, v) / mass
+    r = x - c[:, None]
+    r0 = X0 - (np.einsum("ln,lni->li", m, X0) / mass)[:, None]
+
+    def proper(A):  # the rotation nearest to A (polar factor, det +1)
+        U, _, Vt = np.linalg.svd(A)
+        return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+
+    layer_R = np.array([proper(np.einsum("n,ni,nj->ij", m[k], r[k], r0[k])) for k in range(nl)])
+    inertia = (np.einsum("ln,lnk,lnk->l", m, r, r)[:, None, None] * np.eye(3)
+               - np.einsum("ln,lni,lnj->lij", m, r, r))
+    omega = np.linalg.solve(inertia, np.einsum("ln,lni->li", m, np.cross(r, v - vc[:, None]))[..., None])[..., 0]
+
+    N = int(nl - 1)
+    sc = with_updates(scene, {"rod_model.n_elements": N})
+    p = rod.make_params(sc)
+    y = np.array(rod.to_si(rod.initial_state(sc, p), p))
+    start = np.asarray(rot.to_matrix(jnp.asarray(y[:1, rod.Q])))[0]
+    frames = np.array([proper(layer_R[i] + layer_R[i + 1]) @ start for i in range(N)])
+    y[:, rod.X], y[:, rod.V] = c, vc
+    y[:N, rod.Q] = np.array([np.asarray(rot.from_matrix(jnp.asarray(f))) for f in frames])
+    y[:N, rod.W] = np.einsum("nji,nj->ni", frames, 0.5 * (omega[:-1] + omega[1:]))
+    return sc, p, y
+
+
+def same_state(scene: Scene, state) -> dict:
+    """Both models in one state: the stored 3D state and the rod model put into its
+    kinematics (`rod_state_of_3d`, rod model settings from ``scene``). Returns, at the
+    rod's interior nodes, the bending moments (the two components across the rod, in
+    the rod's node frames, N m) that each model's stresses carry there: the 3D
+    elastic, viscous and uniaxial-viscous section couples
+    (`fem3d.dynamics.DynamicModel.section_moments`, interpolated from its Gauss
+    stations) and the rod's elastic and viscous ones (`rodmodel.rod.section_resultants`);
+    their rms over the rod; and both power budgets (W). Where two steady states
+    differ, this says whether the section law does at the same kinematics."""
+    import jax.numpy as jnp
+
+    from fem3d.simulate import build_model, checkpoint_mesh, stored_state
+    from rodmodel import rod
+    from rodmodel import rotations as rot
+
+    model, _ = build_model(scene, checkpoint_mesh(state))
+    st, exact = stored_state(state, scene, model)
+    sc, p, y = rod_state_of_3d(scene, model, st)
+    N = p.n
+    ys = rod.to_scaled(jnp.asarray(y), p)
+    res = {k: np.asarray(a) for k, a in rod.section_resultants(st.t, ys, p).items()}
+    frames = np.asarray(rot.to_matrix(rot.normalize(jnp.asarray(y[:N, rod.Q]))))
+    node_frames = np.array([np.linalg.svd(a)[0] @ np.linalg.svd(a)[2]
+                            for a in frames[:-1] + frames[1:]])
+    sm = model.section_moments(st)
+    s_node = np.arange(1, N) / N
+
+    def at_nodes(a):  # 3D lab moments -> the rod's node frames, bending part
+        lab = np.stack([np.interp(s_node, sm["s"], a[:, k]) for k in range(3)], axis=-1)
+        return np.einsum("nji,nj->ni", node_frames, lab)[:, :2]
+
+    moments = {"3D elastic": at_nodes(sm["elastic"]), "3D viscous": at_nodes(sm["viscous"]),
+               "3D viscous uniaxial": at_nodes(sm["viscous_uniaxial"]),
+               "rod elastic": res["m_elastic"][:, :2], "rod viscous": res["m_viscous"][:, :2]}
+    moments["3D total"] = moments["3D elastic"] + moments["3D viscous"]
+    moments["rod total"] = moments["rod elastic"] + moments["rod viscous"]
+    rms = {k: float(np.sqrt(np.mean(np.sum(a**2, axis=1)))) for k, a in moments.items()}
+    return {"exact": exact, "t": float(st.t), "n_elements": N, "s": s_node.tolist(),
+            "spin_rate": {"3D": float(model.spin(st.u, st.v)),
+                          "rod": float(np.mean(y[:N, rod.W][:, 2]))},
+            "moments": {k: a.tolist() for k, a in moments.items()}, "rms": rms,
+            "power": {"3D": model.power_budget(st),
+                      "rod": {k: float(a) for k, a in rod.power_budget(st.t, ys, p).items()}}}
+
+
+def print_same_state(d: dict) -> None:
+    print(f"3D state at t = {d['t']:.4g} s ({'its own' if d['exact'] else 're-solved'} "
+          f"incompatible modes), rod model at its kinematics ({d['n_elements']} elements); "
+          f"spin 3D {d['spin_rate']['3D']:.4f}, rod {d['spin_rate']['rod']:.4f} rad/s")
+    keys = ("3D elastic", "rod elastic", "3D viscous", "3D viscous uniaxial", "rod viscous")
+    print("bending moment |m| (uN m) along the rod:")
+    print(f"{'s/L':>6s}" + "".join(f"{k:>21s}" for k in keys))
+    s = d["s"]
+    for i in range(0, len(s), max(1, len(s) // 12)):
+        print(f"{s[i]:6.3f}" + "".join(f"{1e6 * np.hypot(*d['moments'][k][i]):21.3f}" for k in keys))
+    r = d["rms"]
+    print("rms over the rod (uN m): " + ", ".join(f"{k} {1e6 * v:.3f}" for k, v in r.items()))
+    print(f"3D viscous / its uniaxial part {r['3D viscous'] / r['3D viscous uniaxial']:.4f}; "
+          f"3D uniaxial viscous / rod viscous {r['3D viscous uniaxial'] / r['rod viscous']:.4f}; "
+          f"3D total / rod total {r['3D total'] / r['rod total']:.4f}")
+    for name in ("3D", "rod"):
+        pw = d["power"][name]
+        print(f"power, {name:3s} (uW): " + ", ".join(f"{k} {1e6 * v:.1f}" for k, v in pw.items()))
 
 
 def print_dissipation(prof: dict) -> None:
@@ -224,6 +341,9 @@ if __name__ == "__main__":
     ap.add_argument("--elements", type=int, default=64)
     ap.add_argument("--dissipation", action="store_true",
                     help="also the Kelvin-Voigt power along the rod in both models")
+    ap.add_argument("--same-state", action="store_true",
+                    help="also the rod model put into the 3D state's kinematics: both "
+                         "models' section bending moments and power budgets there")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="scene updates, e.g. rod_model.section_law=finite (the 3D state "
                          "keeps its own physics: change only the rod model's settings)")
@@ -232,3 +352,5 @@ if __name__ == "__main__":
     print_shapes(steady_shapes(scene, args.state, args.elements))
     if args.dissipation:
         print_dissipation(dissipation_profile(scene, args.state, args.elements))
+    if args.same_state:
+        print_same_state(same_state(scene, args.state))
