@@ -13,7 +13,7 @@
   on over 5 ms, beta = 10 ms) creeping into its bend in both models, at
   alpha_t0 = -0.01 and -0.19: curvature of the middle half at 4-30 ms, 3D over
   rod (the finite-strain Kelvin-Voigt check of the README, ~2 min);
-* ``shape [--meshes coarse,medium] [--amplitudes -0.01,-0.1,-0.19]``: the
+* ``shape [--meshes coarse,medium] [--amplitudes -0.01,-0.1,-0.19] [--set K=V]``: the
   light-angle rod's static shape in both models (rod model with the linear and
   the finite section law, 80 elements; fem3d on each mesh), free (no ground, no
   gravity, beta = 5 ms, real density) and lying (light from straight above, on
@@ -219,10 +219,11 @@ def _shape_row(model: str, x, ground_normal=None) -> dict:
 
 
 def static_shapes(meshes=("coarse", "medium"), amplitudes=(-0.01, -0.1, -0.19),
-                  lying: bool = True) -> list:
+                  lying: bool = True, updates: dict | None = None) -> list:
     """The light-angle rod's static shape in both models (module doc, ``shape``);
     prints and returns the rows (dicts of :func:`_shape_row` plus case and
-    amplitude)."""
+    amplitude). ``updates``: scene fields changed in every case (e.g. the Poisson
+    ratio), checked before anything runs."""
     import json
 
     from rodmodel.scene import load_scene, with_updates
@@ -231,7 +232,7 @@ def static_shapes(meshes=("coarse", "medium"), amplitudes=(-0.01, -0.1, -0.19),
     from .simulate import simulate as simulate_fem
 
     base = with_updates(load_scene("light-angle"), {
-        "run.stop_when_steady": False, "run.output_interval": "5 ms"})
+        "run.stop_when_steady": False, "run.output_interval": "5 ms", **(updates or {})})
     cases = [("free", a, with_updates(base, {
         "ground.enabled": False, "ground.gravity": 0.0, "damping.time": "5 ms",
         "rod.density": "1100 kg/m^3", "run.duration": "150 ms",
@@ -366,6 +367,8 @@ if __name__ == "__main__":
     ap.add_argument("--amplitudes", default="-0.01,-0.1,-0.19",
                     help="shape: comma-separated eigenstrain amplitudes of the free rod")
     ap.add_argument("--no-lying", action="store_true", help="shape: free rod only")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="shape: a scene field for every case, e.g. rod.poisson_ratio=0")
     ap.add_argument("--out", default="runs/convergence", help="run folder for convergence")
     ap.add_argument("--steady-tolerance", type=float, default=None,
                     help="convergence: run.steady_tolerance for every level (default: the "
@@ -374,6 +377,13 @@ if __name__ == "__main__":
                     help="convergence: start every level from rest, not from the previous "
                          "level's last state")
     args = ap.parse_args()
+    from rodmodel.cli import parse_sets
+    from rodmodel.scene import SceneError, load_scene, with_updates
+    try:
+        updates = parse_sets(args.set)
+        with_updates(load_scene("light-angle"), updates)  # bad input fails before compute
+    except (SceneError, ValueError) as err:
+        ap.error(f"--set: {err}")
     for what in args.what:
         if what == "timing":
             timing()
@@ -387,7 +397,7 @@ if __name__ == "__main__":
             static_shapes([m.strip() for m in (args.meshes or "coarse,medium").split(",")
                            if m.strip()],
                           [float(a) for a in args.amplitudes.split(",") if a.strip()],
-                          lying=not args.no_lying)
+                          lying=not args.no_lying, updates=updates)
         else:
             meshes = [m.strip() for m in (args.meshes or "coarse,medium,fine").split(",")
                       if m.strip()]

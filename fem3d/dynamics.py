@@ -53,6 +53,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from functools import partial
 from typing import Optional
 
 import numpy as np
@@ -209,18 +210,19 @@ class StepStats:
     krylov_iterations: int = 0
 
 
-def _dyn_system(visc: bool, eps_jacobian: bool):
+def _dyn_system(visc: bool, eps_jacobian: bool, bbar: bool = False):
     """Element system elastic + Kelvin-Voigt viscous at the Newmark rate
     qdot = c (q - q_n) + w; eargs = (eps, q_n, w), params = (mat, c); with
     ``eps_jacobian`` also the force per unit eigenstrain (33, nq) (elastic and
     viscous: the viscous stress is measured in the eigenstrained configuration).
 
     The viscous part is structured like the elastic one: per quadrature point
-    P_v(H, c (H - H_n) + W, eps; tr) (:func:`fem3d.kernels.viscous_piola` at the
-    element's mean volumetric rate tr, B-bar) with its 9 x 9 derivative at fixed tr
-    from jax.jacfwd, contracted with the shape gradients, plus the rank-one part
-    through tr: (sum_q wdet B_q dP_q/dtr) (x) (sum_p wdet B_p dtr_p/dH_p) / volume
-    (same result as :func:`fem3d.kernels.element_viscous_residual` and its
+    P_v(H, c (H - H_n) + W, eps) (:func:`fem3d.kernels.viscous_piola`) with its
+    9 x 9 derivative from jax.jacfwd, contracted with the shape gradients; with
+    ``bbar`` at the element's mean volumetric rate tr, the derivative at fixed tr
+    plus the rank-one part through tr, (sum_q wdet B_q dP_q/dtr) (x)
+    (sum_p wdet B_p dtr_p/dH_p) / volume (same result as
+    :func:`fem3d.kernels.element_viscous_residual` and its
     jacfwd, much cheaper)."""
     def system(q, geo, eargs, params):
         eps, qn, w = eargs
@@ -237,27 +239,31 @@ def _dyn_system(visc: bool, eps_jacobian: bool):
             wd = geo.wdet
             vol = jnp.sum(wd)
             pv = lambda H_, Hn_, W_, e_, t_: kn.viscous_piola(  # noqa: E731
-                I + H_, c * (H_ - Hn_) + W_, e_, mat, t_)
+                I + H_, c * (H_ - Hn_) + W_, e_, mat, t_ if bbar else None)
             trace = lambda H_, Hn_, W_, e_: kn.natural_rate_trace(  # noqa: E731
                 I + H_, c * (H_ - Hn_) + W_, e_, mat.nu_s)
-            tr = jnp.sum(wd * jax.vmap(trace)(H, Hn, W, eps)) / vol * jnp.ones_like(eps)
+            tr = (jnp.sum(wd * jax.vmap(trace)(H, Hn, W, eps)) / vol * jnp.ones_like(eps)
+                  if bbar else jnp.zeros_like(eps))
             P = jax.vmap(pv)(H, Hn, W, eps, tr)
             D = jax.vmap(jax.jacfwd(pv))(H, Hn, W, eps, tr)  # (nq, 3, 3, 3, 3)
-            dP_dtr = jax.vmap(jax.jacfwd(pv, argnums=4))(H, Hn, W, eps, tr)  # (nq, 3, 3)
-            dtr_dH = jax.vmap(jax.jacfwd(trace))(H, Hn, W, eps)  # (nq, 3, 3)
-            G = jnp.einsum("q,qik,qak->ai", wd, dP_dtr, B)
             rv = jnp.einsum("q,qik,qak->ai", wd, P, B)
-            Kv = (jnp.einsum("q,qak,qikjl,qbl->aibj", wd, B, D, B)
-                  + jnp.einsum("ai,bj->aibj", G, jnp.einsum("q,qjl,qbl->bj", wd, dtr_dH, B) / vol))
+            Kv = jnp.einsum("q,qak,qikjl,qbl->aibj", wd, B, D, B)
+            if bbar:  # the rank-one part through the element's mean volumetric rate
+                dP_dtr = jax.vmap(jax.jacfwd(pv, argnums=4))(H, Hn, W, eps, tr)  # (nq, 3, 3)
+                dtr_dH = jax.vmap(jax.jacfwd(trace))(H, Hn, W, eps)  # (nq, 3, 3)
+                G = jnp.einsum("q,qik,qak->ai", wd, dP_dtr, B)
+                Kv = Kv + jnp.einsum("ai,bj->aibj", G,
+                                     jnp.einsum("q,qjl,qbl->bj", wd, dtr_dH, B) / vol)
             n = 3 * kn.N_Q
             r = r + rv.reshape(n)
             K = K + Kv.reshape(n, n)
             if eps_jacobian:
                 De = jax.vmap(jax.jacfwd(pv, argnums=3))(H, Hn, W, eps, tr)  # (nq, 3, 3)
-                dtr_de = jax.vmap(jax.grad(trace, argnums=3))(H, Hn, W, eps)  # (nq,)
-                Ev = (jnp.einsum("q,qik,qak->aiq", wd, De, B)
-                      + jnp.einsum("ai,q->aiq", G, wd * dtr_de / vol)).reshape(n, -1)
-                rest = (rest[0] + Ev,) + rest[1:]
+                Ev = jnp.einsum("q,qik,qak->aiq", wd, De, B)
+                if bbar:
+                    dtr_de = jax.vmap(jax.grad(trace, argnums=3))(H, Hn, W, eps)  # (nq,)
+                    Ev = Ev + jnp.einsum("ai,q->aiq", G, wd * dtr_de / vol)
+                rest = (rest[0] + Ev.reshape(n, -1),) + rest[1:]
         return (r, K) + rest
     return system
 
@@ -265,8 +271,8 @@ def _dyn_system(visc: bool, eps_jacobian: bool):
 _ASSEMBLERS = {}
 
 
-def _assembler(visc: bool, eps_jacobian: bool):
-    key = (visc, eps_jacobian)
+def _assembler(visc: bool, eps_jacobian: bool, bbar: bool = False):
+    key = (visc, eps_jacobian, bbar)
     if key not in _ASSEMBLERS:
         # one pass: the modes converge with the global Newton iteration instead of
         # an inner loop per assembly (light-angle, coarse mesh: 2-3 element
@@ -285,26 +291,26 @@ def _energy(u, alpha, geometry, edofs, eps, mat):
 _energy_eps = jax.jit(jax.grad(_energy, argnums=4))
 
 
-@jax.jit
-def _viscous_forces(q, qd, geometry, mat, eps):
-    return jax.vmap(kn.element_viscous_residual, in_axes=(0, 0, 0, None, 0))(
+@partial(jax.jit, static_argnames="bbar")
+def _viscous_forces(q, qd, geometry, mat, eps, bbar=False):
+    return jax.vmap(partial(kn.element_viscous_residual, bbar=bbar), in_axes=(0, 0, 0, None, 0))(
         q, qd, geometry, mat, eps)
 
 
-@jax.jit
-def _viscous_split(q, qd, geometry, mat, eps):
-    return jax.vmap(kn.element_viscous_split, in_axes=(0, 0, 0, None, 0))(
+@partial(jax.jit, static_argnames="bbar")
+def _viscous_split(q, qd, geometry, mat, eps, bbar=False):
+    return jax.vmap(partial(kn.element_viscous_split, bbar=bbar), in_axes=(0, 0, 0, None, 0))(
         q, qd, geometry, mat, eps)
 
 
-@jax.jit
-def _viscous_stresses(q, qd, geometry, mat, eps):
+@partial(jax.jit, static_argnames="bbar")
+def _viscous_stresses(q, qd, geometry, mat, eps, bbar=False):
     """The Kelvin-Voigt first Piola stress at each quadrature point (ne, nq, 3, 3) and
     its uniaxial part (:func:`kernels.uniaxial_viscous_piola`)."""
     def one(q, qd, geo, e):
         F = kn.deformation_gradient(q, geo.B)
         Fdot = jnp.einsum("ai,qak->qik", qd, geo.B)
-        return (kn.element_viscous_piola(F, Fdot, e, mat, geo.wdet),
+        return (kn.element_viscous_piola(F, Fdot, e, mat, geo.wdet, bbar),
                 kn.uniaxial_viscous_piola(F, Fdot, e, mat))
     return jax.vmap(one)(q, qd, geometry, eps)
 
@@ -338,7 +344,8 @@ class DynamicModel:
 
     def __init__(self, mesh, mat: kn.Material, rho: float, gravity, radius: float, *,
                  law: Optional[ContactLaw] = None, stimulus=None, response_time: float = 0.0,
-                 pushes=(), n_circ: int = 8, eigenstrain_tangent: bool = False):
+                 pushes=(), n_circ: int = 8, eigenstrain_tangent: bool = False,
+                 viscous_bbar: bool = False):
         self.mesh = mesh
         self.mat = mat
         self.rho = float(rho)
@@ -360,7 +367,8 @@ class DynamicModel:
         self.nq = self.geometry_np.wdet.shape[1]
         self.visc = mat.beta > 0
         self.eigenstrain_tangent = bool(eigenstrain_tangent and stimulus is not None)
-        self._assemble = _assembler(self.visc, self.eigenstrain_tangent)
+        self.viscous_bbar = bool(viscous_bbar)
+        self._assemble = _assembler(self.visc, self.eigenstrain_tangent, self.viscous_bbar)
         # consistent mass on the same pattern
         from skfem.quadrature import get_quadrature
         from skfem.refdom import RefHex
@@ -498,7 +506,8 @@ class DynamicModel:
         if not self.visc:
             return np.zeros(self.ne)
         q, qd = self._element_rates(state)
-        forces = _viscous_forces(q, qd, self.geometry, self.mat, jnp.asarray(state.eps))
+        forces = _viscous_forces(q, qd, self.geometry, self.mat, jnp.asarray(state.eps),
+                                 bbar=self.viscous_bbar)
         return np.asarray(jnp.sum(forces * qd, axis=(1, 2)))
 
     def viscous_power_split(self, state: "DynState") -> dict:
@@ -509,7 +518,7 @@ class DynamicModel:
             return dict(total=z, axial=z, axial_shear=z, section=z)
         q, qd = self._element_rates(state)
         total, axial, shear = (np.asarray(a) for a in _viscous_split(
-            q, qd, self.geometry, self.mat, jnp.asarray(state.eps)))
+            q, qd, self.geometry, self.mat, jnp.asarray(state.eps), bbar=self.viscous_bbar))
         return dict(total=total, axial=axial, axial_shear=shear,
                     section=total - axial - shear)
 
@@ -530,8 +539,8 @@ class DynamicModel:
                                                self.edofs, eps, self.mat))
         if self.visc:
             q, qd = self._element_rates(state)
-            P_v, P_u = (np.asarray(a) for a in _viscous_stresses(q, qd, self.geometry,
-                                                                    self.mat, eps))
+            P_v, P_u = (np.asarray(a) for a in _viscous_stresses(
+                q, qd, self.geometry, self.mat, eps, bbar=self.viscous_bbar))
         else:
             P_v = P_u = np.zeros_like(P_el)
         xe = self.positions(state.u)[self.mesh.t.T]

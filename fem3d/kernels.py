@@ -43,9 +43,9 @@ Conventions (SI units; shapes use ne = elements, nq = 8 quadrature points):
   a fibre of eigenstretch lambda_s: 0.44 beta on the surface of the paper's
   rods lit at alpha_t0 = -0.19 (a free lit rod then bent 25% faster than the
   rod model and the 3D light-angle rod rolled 3x faster); at small eigenstrain
-  the two are the same.  The volumetric part of Dbar is the element's mean
-  (B-bar, :func:`element_viscous_piola`; since 2026-12-14), as F-bar treats the
-  elastic volume ratio: pointwise, the viscous stress locked in bending.
+  the two are the same.  Optionally (``fem3d.viscous_bbar``) the volumetric
+  part of Dbar is the element's mean (B-bar, :func:`element_viscous_piola`), as
+  F-bar treats the elastic volume ratio.
 * Tangents come from JAX (hessian of the element energy / jacfwd of the
   element residual), never from finite differences.
 """
@@ -420,14 +420,19 @@ def natural_rate_trace(F, Fdot, eps, nu_s):
     return jnp.trace(natural_strain_rate(F, Fdot, eps, nu_s)[0], axis1=-2, axis2=-1)
 
 
-def element_viscous_piola(F, Fdot, eps, mat: Material, wdet):
+def element_viscous_piola(F, Fdot, eps, mat: Material, wdet, bbar: bool = False):
     """The Kelvin-Voigt stress (nq, 3, 3) an element carries: :func:`viscous_piola`
-    with the volumetric rate replaced by its element mean (weights wdet (nq,)), as
-    F-bar does for the elastic stress.  Why: pointwise, the hex's parasitic volumetric
-    rates in bending meet lam (9 mu at nu = 0.45) and the viscous stress locks, as the
-    elastic one did before F-bar: on Saint-Venant's pure bending the pointwise law's
-    viscous couple is 1.093 times beta E I kdot (16x2x8, nu = 0.45), this one's 1.026
-    (the elastic couple's, F-bar: 1.026)."""
+    at each point, or with ``bbar`` (static) with the volumetric rate replaced by its
+    element mean (weights wdet (nq,)), as F-bar does for the elastic stress
+    (``fem3d.viscous_bbar``).  Why the option: pointwise, a hex's parasitic
+    volumetric rate in bending meets lam (9 mu at nu = 0.45): on Saint-Venant's pure
+    bending (modes solved for elastic equilibrium) the pointwise viscous couple is
+    1.093 beta E I kdot on a 16x2x8 rod, the B-bar one 1.026, the F-bar elastic one
+    1.026 E I k.  Why not the default: in rolling it moves the 3D speed by -1.7% on
+    16x1x14 and by more than +13% on the medium mesh (README, fem3d), an open mesh
+    question; the stored reference runs are pointwise."""
+    if not bbar:
+        return viscous_piola(F, Fdot, eps, mat)
     tr = natural_rate_trace(F, Fdot, eps, mat.nu_s)
     return viscous_piola(F, Fdot, eps, mat, jnp.sum(wdet * tr) / jnp.sum(wdet))
 
@@ -443,7 +448,7 @@ def uniaxial_viscous_piola(F, Fdot, eps, mat: Material):
     return _natural_to_piola(F, Sb, inv, Js)
 
 
-def element_viscous_split(q, qdot, geo, mat: Material, eps):
+def element_viscous_split(q, qdot, geo, mat: Material, eps, bbar: bool = False):
     """One element's Kelvin-Voigt dissipation (W) split as a rod would see it:
     (total, axial, axial shear), the axial part beta E J_s D_00^2 and the shear part
     beta 4 mu J_s (D_01^2 + D_02^2) of the natural strain rate D (what a rod's fibre
@@ -451,7 +456,7 @@ def element_viscous_split(q, qdot, geo, mat: Material, eps):
     section's in-plane straining, which a rod's rigid sections cannot have."""
     F = deformation_gradient(q, geo.B)
     Fdot = jnp.einsum("ai,qak->qik", qdot, geo.B)
-    P = element_viscous_piola(F, Fdot, eps, mat, geo.wdet)
+    P = element_viscous_piola(F, Fdot, eps, mat, geo.wdet, bbar)
     total = jnp.sum(geo.wdet * jnp.einsum("qij,qij->q", P, Fdot))
     D, _, Js = natural_strain_rate(F, Fdot, eps, mat.nu_s)
     E = mat.mu * (3.0 * mat.lam + 2.0 * mat.mu) / (mat.lam + mat.mu)
@@ -460,7 +465,7 @@ def element_viscous_split(q, qdot, geo, mat: Material, eps):
     return total, axial, shear
 
 
-def element_viscous_residual(q, qdot, geo, mat: Material, eps=None):
+def element_viscous_residual(q, qdot, geo, mat: Material, eps=None, bbar: bool = False):
     """Kelvin-Voigt viscous force (11, 3) (N) of one element.
 
     F from q and Fdot = qdot^T B (qdot (11, 3) in m/s, including the mode
@@ -472,7 +477,7 @@ def element_viscous_residual(q, qdot, geo, mat: Material, eps=None):
     F = deformation_gradient(q, B)
     Fdot = jnp.einsum("ai,qak->qik", qdot, B)
     eps = jnp.zeros(B.shape[0]) if eps is None else eps
-    P = element_viscous_piola(F, Fdot, eps, mat, wdet)
+    P = element_viscous_piola(F, Fdot, eps, mat, wdet, bbar)
     return jnp.einsum("q,qil,qal->ai", wdet, P, B)
 
 

@@ -232,6 +232,9 @@ class Fem3dSettings:
                            "fraction of R (a cap; the error tolerance sets the step)")
     eigenstrain_tangent: bool = field(default=False, metadata=dict(
         doc="exact Newton: put d eps/d u into the 3D tangent (GMRES); measured not to pay"))
+    viscous_bbar: bool = field(default=False, metadata=dict(
+        doc="Kelvin-Voigt stress with the element's mean volumetric rate (B-bar, as F-bar "
+            "for the elastic one); off: the stored reference runs are pointwise (README)"))
     checkpoint_every: int = field(default=10, metadata=dict(doc="outputs between checkpoints"))
     write_fields: bool = field(default=True, metadata=dict(doc="write ParaView fields (VTU)"))
     field_every: int = field(default=1, metadata=dict(doc="outputs between field files"))

@@ -230,17 +230,19 @@ def test_power_budget_closes_in_3d():
     assert np.abs((np.array(E) - E[0]) - work).max() < 0.005 * drive  # measured 3e-4
 
 
-def test_section_moments_of_saint_venant_bending_and_its_rate():
+@pytest.mark.parametrize("bbar", [False, True])
+def test_section_moments_of_saint_venant_bending_and_its_rate(bbar):
     """DynamicModel.section_moments against a closed form: Saint-Venant's pure bending
     field (u_x = -k x z, u_y = nu k y z, u_z = k x^2 / 2 + nu k (z^2 - y^2) / 2, the
     exact linear-elastic solution, stress sigma_xx = -E k z alone) imposed on a short
     rod (nu = 0.45), with the same field at rate kdot as its velocity. Every station
     carries the couple -E I k about y (I of the O-grid's polygon) within 3% (the hexes'
-    own bending error, +2.6% on this mesh); the viscous couple is beta kdot / k times
-    the elastic one to 1e-6 (the element's Kelvin-Voigt stress, B-bar, is beta times
-    its elastic stress, F-bar: pointwise it locked, 1.093 against 1.026), and the
-    uniaxial part beta E D_00 alone is -beta E I kdot to 1e-4 (the fibre rates are the
-    field's)."""
+    own bending error, +2.6% on this mesh); the uniaxial part beta E D_00 of the viscous
+    stress is -beta E I kdot to 1e-4 (the fibre rates are the field's). With
+    fem3d.viscous_bbar the viscous couple is beta kdot / k times the elastic one to 1e-6
+    (B-bar viscous, F-bar elastic: beta is the element's retardation time too);
+    pointwise it is within 10% (measured 1.093 against the elastic 1.026: the hex's
+    parasitic volumetric rate meets lam = 9 mu)."""
     import dataclasses
 
     from fem3d.mesh import polygon_section
@@ -249,7 +251,8 @@ def test_section_moments_of_saint_venant_bending_and_its_rate():
 
     scene = with_updates(Scene(), {"rod.length": "4 mm", "rod.diameter": "1 mm",
                                    "rod.poisson_ratio": 0.45, "ground.enabled": False,
-                                   "ground.gravity": 0.0, "damping.time": 0.05})
+                                   "ground.gravity": 0.0, "damping.time": 0.05,
+                                   "fem3d.viscous_bbar": bbar})
     scene = dataclasses.replace(scene, stimulus=())
     model, _ = build_model(scene, MeshResolution(16, 2, 8))
     R, E, nu, beta = scene.rod.radius, scene.rod.youngs_modulus, 0.45, 0.05
@@ -266,7 +269,11 @@ def test_section_moments_of_saint_venant_bending_and_its_rate():
     inner = (m["s"] > 0.2) & (m["s"] < 0.8)  # away from the free end faces
     elastic, viscous, uniaxial = (m[p][inner] for p in ("elastic", "viscous", "viscous_uniaxial"))
     assert np.allclose(elastic[:, 1], -E * inertia * k, rtol=3e-2, atol=0)
-    assert np.allclose(viscous, beta * kdot / k * elastic, rtol=0, atol=1e-6 * np.abs(viscous).max())
     assert np.allclose(uniaxial[:, 1], -beta * E * inertia * kdot, rtol=1e-4, atol=0)
+    if bbar:
+        assert np.allclose(viscous, beta * kdot / k * elastic, rtol=0,
+                           atol=1e-6 * np.abs(viscous).max())
+    else:
+        assert np.allclose(viscous[:, 1], -beta * E * inertia * kdot, rtol=0.1, atol=0)
     for part in (elastic, viscous, uniaxial):
         assert np.abs(part[:, [0, 2]]).max() < 1e-3 * np.abs(part[:, 1]).max()

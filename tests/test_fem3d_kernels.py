@@ -206,10 +206,12 @@ def test_kelvin_voigt_time_is_beta_at_any_eigenstrain(eps, nu_s):
                                rtol=1e-12, atol=1e-12 * E * mat.beta)
 
 
-def test_dynamic_element_tangent_is_the_derivative_of_its_residual(distorted):
+@pytest.mark.parametrize("bbar", [False, True])
+def test_dynamic_element_tangent_is_the_derivative_of_its_residual(distorted, bbar):
     """The element system the 3D dynamics assembles (elastic + Kelvin-Voigt at the
-    Newmark rate qdot = c (q - q_n) + w, the viscous stress with the element's mean
-    volumetric rate): its residual is element_elastic_residual + element_viscous_residual
+    Newmark rate qdot = c (q - q_n) + w; pointwise, and with the element's mean
+    volumetric rate, fem3d.viscous_bbar): its residual is element_elastic_residual +
+    element_viscous_residual
     at that rate, and its tangent and its force per unit eigenstrain are that
     residual's derivatives (central differences; the B-bar rank-one part included),
     on a distorted element with modes, lit at the paper's amplitude."""
@@ -226,11 +228,12 @@ def test_dynamic_element_tangent_is_the_derivative_of_its_residual(distorted):
     w = 0.3 * R * rng.standard_normal((11, 3))
     eps = -0.19 * (1.0 + 0.2 * rng.uniform(-1, 1, 8))
     c = 2.0 / 1e-3
-    system = jax.jit(lambda q_, e_: _dyn_system(True, True)(q_, geo, (e_, qn, w), (mat, c))[:3])
+    system = jax.jit(lambda q_, e_: _dyn_system(True, True, bbar)(q_, geo, (e_, qn, w),
+                                                                   (mat, c))[:3])
     r, K, Ee = (np.asarray(a) for a in system(q, eps))
 
     ref = (kn.element_elastic_residual(q, geo, eps, mat).reshape(-1)
-           + kn.element_viscous_residual(q, c * (q - qn) + w, geo, mat, eps).reshape(-1))
+           + kn.element_viscous_residual(q, c * (q - qn) + w, geo, mat, eps, bbar).reshape(-1))
     np.testing.assert_allclose(r, np.asarray(ref), rtol=0, atol=1e-10 * np.abs(r).max())
 
     def central(f, x, h):
