@@ -173,6 +173,12 @@ def dissipation_profile(scene: Scene, state, n_elements: int = 60, bins: int = 1
                     "spin_rate": float(sol.spin_rate)}}
 
 
+def _nearest_rotation(A):
+    """The rotation nearest to A (3, 3): its polar factor with det +1."""
+    U, _, Vt = np.linalg.svd(A)
+    return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+
+
 def rod_state_of_3d(scene: Scene, model, state):
     """The rod model put into a 3D state's kinematics: ``(scene, params, y)`` with y
     the SI state (N+1, W) of a rod with one element per layer of the mesh (N =
@@ -203,21 +209,19 @@ def rod_state_of_3d(scene: Scene, model, state):
     r = x - c[:, None]
     r0 = X0 - (np.einsum("ln,lni->li", m, X0) / mass)[:, None]
 
-    def proper(A):  # the rotation nearest to A (polar factor, det +1)
-        U, _, Vt = np.linalg.svd(A)
-        return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-
-    layer_R = np.array([proper(np.einsum("n,ni,nj->ij", m[k], r[k], r0[k])) for k in range(nl)])
+    layer_R = np.array([_nearest_rotation(np.einsum("n,ni,nj->ij", m[k], r[k], r0[k]))
+                        for k in range(nl)])
     inertia = (np.einsum("ln,lnk,lnk->l", m, r, r)[:, None, None] * np.eye(3)
                - np.einsum("ln,lni,lnj->lij", m, r, r))
-    omega = np.linalg.solve(inertia, np.einsum("ln,lni->li", m, np.cross(r, v - vc[:, None]))[..., None])[..., 0]
+    momentum = np.einsum("ln,lni->li", m, np.cross(r, v - vc[:, None]))
+    omega = np.linalg.solve(inertia, momentum[..., None])[..., 0]
 
     N = int(nl - 1)
     sc = with_updates(scene, {"rod_model.n_elements": N})
     p = rod.make_params(sc)
     y = np.array(rod.to_si(rod.initial_state(sc, p), p))
     start = np.asarray(rot.to_matrix(jnp.asarray(y[:1, rod.Q])))[0]
-    frames = np.array([proper(layer_R[i] + layer_R[i + 1]) @ start for i in range(N)])
+    frames = np.array([_nearest_rotation(layer_R[i] + layer_R[i + 1]) @ start for i in range(N)])
     y[:, rod.X], y[:, rod.V] = c, vc
     y[:N, rod.Q] = np.array([np.asarray(rot.from_matrix(jnp.asarray(f))) for f in frames])
     y[:N, rod.W] = np.einsum("nji,nj->ni", frames, 0.5 * (omega[:-1] + omega[1:]))
@@ -247,8 +251,7 @@ def same_state(scene: Scene, state) -> dict:
     ys = rod.to_scaled(jnp.asarray(y), p)
     res = {k: np.asarray(a) for k, a in rod.section_resultants(st.t, ys, p).items()}
     frames = np.asarray(rot.to_matrix(rot.normalize(jnp.asarray(y[:N, rod.Q]))))
-    node_frames = np.array([np.linalg.svd(a)[0] @ np.linalg.svd(a)[2]
-                            for a in frames[:-1] + frames[1:]])
+    node_frames = np.array([_nearest_rotation(a) for a in frames[:-1] + frames[1:]])
     sm = model.section_moments(st)
     s_node = np.arange(1, N) / N
 
@@ -345,8 +348,10 @@ if __name__ == "__main__":
                     help="also the rod model put into the 3D state's kinematics: both "
                          "models' section bending moments and power budgets there")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="scene updates, e.g. rod_model.section_law=finite (the 3D state "
-                         "keeps its own physics: change only the rod model's settings)")
+                    help="scene updates, e.g. rod_model.section_law=finite; the 3D state "
+                         "was run with its own physics, which --scene and --set must "
+                         "repeat (e.g. --scene RUN/scene.toml): change only the rod "
+                         "model's settings")
     args = ap.parse_args()
     scene = with_updates(load_scene(args.scene), parse_sets(args.set))
     print_shapes(steady_shapes(scene, args.state, args.elements))
