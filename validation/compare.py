@@ -340,7 +340,9 @@ if __name__ == "__main__":
         prog="python -m validation.compare",
         description="the shape of a stored 3D state beside the rod model's steady rolling")
     ap.add_argument("state", help="3D run directory or state file (validation/states/*.npz)")
-    ap.add_argument("--scene", default="light-angle")
+    ap.add_argument("--scene", default=None,
+                    help="the scene the 3D state was run with (default: the run directory's "
+                         "scene.toml, else light-angle, the stored states' scene)")
     ap.add_argument("--elements", type=int, default=64)
     ap.add_argument("--dissipation", action="store_true",
                     help="also the Kelvin-Voigt power along the rod in both models")
@@ -349,11 +351,12 @@ if __name__ == "__main__":
                          "models' section bending moments and power budgets there")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="scene updates, e.g. rod_model.section_law=finite; the 3D state "
-                         "was run with its own physics, which --scene and --set must "
-                         "repeat (e.g. --scene RUN/scene.toml): change only the rod "
-                         "model's settings")
+                         "was run with its own physics, which the scene must repeat: "
+                         "change only the rod model's settings")
     args = ap.parse_args()
-    scene = with_updates(load_scene(args.scene), parse_sets(args.set))
+    own = Path(args.state) / "scene.toml"
+    name = args.scene or (str(own) if own.is_file() else "light-angle")
+    scene = with_updates(load_scene(name), parse_sets(args.set))
     print_shapes(steady_shapes(scene, args.state, args.elements))
     if args.dissipation:
         print_dissipation(dissipation_profile(scene, args.state, args.elements))
