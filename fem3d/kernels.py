@@ -428,8 +428,10 @@ def element_viscous_piola(F, Fdot, eps, mat: Material, wdet, bbar: bool = False)
     volumetric rate in bending meets lam (9 mu at nu = 0.45): on Saint-Venant's pure
     bending (modes solved for elastic equilibrium) the pointwise viscous couple is
     1.093 beta E I kdot on a 16x2x8 rod, the B-bar one 1.026, the F-bar elastic one
-    1.026 E I k.  Why not the default: in rolling it moves the 3D speed by -1.7% on
-    16x1x14 and by more than +13% on the medium mesh (README, fem3d), an open mesh
+    1.026 E I k (in the dynamics, where the modes follow the rates, plain bending
+    creeps the same with either).  Why not the default: in rolling, where the
+    eigenstrain's own (volumetric) rate enters, it moves the 3D speed by -1.7% on
+    16x1x14 and by more than +25% on the medium mesh (README, fem3d), an open mesh
     question; the stored reference runs are pointwise."""
     if not bbar:
         return viscous_piola(F, Fdot, eps, mat)
