@@ -40,7 +40,7 @@ import numpy as np
 
 from rodmodel.measures import energy_scale
 from rodmodel.simulation import SimulationError
-from rodmodel.scene import Scene, SceneError, ground_frame
+from rodmodel.scene import Scene, SceneError, ground_frame, scene_to_dict
 
 __all__ = ["Fem3dResult", "Fem3dError", "build_model", "simulate", "check_supported",
            "settings", "write_run", "lab_mesh", "transfer_state", "export_state",
@@ -415,6 +415,8 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
     started_from = None
     if resume and ck is not None and ck.exists():
         d = dict(np.load(ck, allow_pickle=False))
+        if "scene_json" in d:  # checkpoints before 2026-12-14 do not say their scene
+            _check_resumed_scene(json.loads(str(d["scene_json"])), scene, ck)
         state = DynState.from_arrays(d, model.ne)
         k0 = int(d["k"])
         if "started_from" in d:
@@ -442,7 +444,8 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
     # what another run needs to start from this one's checkpoints (transfer_state)
     identity = dict(mesh=resolution,
                     rod_length=scene.rod.length, rod_radius=scene.rod.radius,
-                    started_from=json.dumps(started_from))
+                    started_from=json.dumps(started_from),
+                    scene_json=json.dumps(scene_to_dict(scene, units=False)))
     e_ref = energy_scale(scene, model.mass)
     compile_time = time.perf_counter() - t_wall0
 
@@ -523,6 +526,37 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
     if status == "failed":
         raise Fem3dError(f"{scene.name}: {message}", res)
     return res
+
+
+#: what a resumed run may change: how long it runs and how it stops and writes
+_RESUME_MAY_CHANGE = ("name", "run.duration", "run.stop_when_steady", "run.steady_tolerance",
+                      "fem3d.checkpoint_every", "fem3d.write_fields", "fem3d.field_every")
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat(v, key + "."))
+        else:
+            out[key] = json.dumps(v)
+    return out
+
+
+def _check_resumed_scene(stored: dict, scene: Scene, ck) -> None:
+    """Refuse to resume a checkpoint with a scene that differs from the one it was run
+    with in anything but ``_RESUME_MAY_CHANGE`` (a resumed run must be the same run)."""
+    old, new = _flat(stored), _flat(scene_to_dict(scene, units=False))
+    changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k)
+                     and k not in _RESUME_MAY_CHANGE)
+    if changed:
+        first = ", ".join(f"{k} ({old.get(k, 'unset')} -> {new.get(k, 'unset')})"
+                          for k in changed[:3])
+        raise SceneError(f"resume: {ck} was run with another scene: {first}"
+                         f"{' ...' if len(changed) > 3 else ''}; resume with its scene "
+                         f"(only {', '.join(_RESUME_MAY_CHANGE)} may change), or start a "
+                         "new run from its state with --start-from")
 
 
 def _checkpoint(path, state, k, dt, rec_t, rec_x, rec_spin, rec_ke, rec_pw, writer, identity):

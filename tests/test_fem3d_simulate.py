@@ -43,6 +43,10 @@ def test_run_directory_fields_and_resume(tmp_path):
     assert np.allclose(res.x, full.x, rtol=0, atol=1e-9 * 1e-3)
     pvd = (tmp_path / "part" / "fields.pvd").read_text()
     assert pvd.count("<DataSet") == 5
+    # a resumed run is the same run: other physics is refused, naming the field
+    with pytest.raises(SceneError, match="ground.friction"):
+        simulate(with_updates(_scene(0.006), {"ground.friction": 0.4}), out=tmp_path / "part",
+                 resume=True)
 
 
 def test_cli_refuses_with_the_field_name(capsys, tmp_path):
