@@ -102,6 +102,11 @@ def material(E: float, nu: float, nu_s: float = 0.5, beta: float = 0.0) -> Mater
     return Material(float(mu), float(lam), float(nu_s), float(beta))
 
 
+def youngs_modulus(mat: Material):
+    """Young's modulus E (Pa) of the Lame constants."""
+    return mat.mu * (3.0 * mat.lam + 2.0 * mat.mu) / (mat.lam + mat.mu)
+
+
 class ElementGeometry(NamedTuple):
     """Reference-configuration element data (numpy or jax arrays).
 
@@ -445,8 +450,7 @@ def uniaxial_viscous_piola(F, Fdot, eps, mat: Material):
     the viscous stress would be if the lateral rates were -nu D_00, the uniaxial
     stress state both of the rod model's section laws assume)."""
     Db, inv, Js = natural_strain_rate(F, Fdot, eps, mat.nu_s)
-    E = mat.mu * (3.0 * mat.lam + 2.0 * mat.mu) / (mat.lam + mat.mu)
-    Sb = jnp.zeros_like(Db).at[..., 0, 0].set(mat.beta * E * Db[..., 0, 0])
+    Sb = jnp.zeros_like(Db).at[..., 0, 0].set(mat.beta * youngs_modulus(mat) * Db[..., 0, 0])
     return _natural_to_piola(F, Sb, inv, Js)
 
 
@@ -460,9 +464,10 @@ def element_viscous_split(q, qdot, geo, mat: Material, eps, bbar: bool = False):
     Fdot = jnp.einsum("ai,qak->qik", qdot, geo.B)
     P = element_viscous_piola(F, Fdot, eps, mat, geo.wdet, bbar)
     total = jnp.sum(geo.wdet * jnp.einsum("qij,qij->q", P, Fdot))
+    # the axial part is the power of the uniaxial stress, beta E J_s D_00^2
+    axial = jnp.sum(geo.wdet * jnp.einsum(
+        "qij,qij->q", uniaxial_viscous_piola(F, Fdot, eps, mat), Fdot))
     D, _, Js = natural_strain_rate(F, Fdot, eps, mat.nu_s)
-    E = mat.mu * (3.0 * mat.lam + 2.0 * mat.mu) / (mat.lam + mat.mu)
-    axial = jnp.sum(geo.wdet * mat.beta * E * Js * D[:, 0, 0] ** 2)
     shear = jnp.sum(geo.wdet * mat.beta * 4.0 * mat.mu * Js * (D[:, 0, 1] ** 2 + D[:, 0, 2] ** 2))
     return total, axial, shear
 

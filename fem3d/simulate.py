@@ -40,7 +40,7 @@ import numpy as np
 
 from rodmodel.measures import energy_scale
 from rodmodel.simulation import SimulationError
-from rodmodel.scene import Scene, SceneError, ground_frame, scene_to_dict
+from rodmodel.scene import Scene, SceneError, flat_fields, ground_frame, scene_to_dict
 
 __all__ = ["Fem3dResult", "Fem3dError", "build_model", "simulate", "check_supported",
            "settings", "write_run", "lab_mesh", "transfer_state", "export_state",
@@ -533,21 +533,11 @@ _RESUME_MAY_CHANGE = ("name", "run.duration", "run.stop_when_steady", "run.stead
                       "fem3d.checkpoint_every", "fem3d.write_fields", "fem3d.field_every")
 
 
-def _flat(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flat(v, key + "."))
-        else:
-            out[key] = json.dumps(v)
-    return out
-
-
 def _check_resumed_scene(stored: dict, scene: Scene, ck) -> None:
     """Refuse to resume a checkpoint with a scene that differs from the one it was run
     with in anything but ``_RESUME_MAY_CHANGE`` (a resumed run must be the same run)."""
-    old, new = _flat(stored), _flat(scene_to_dict(scene, units=False))
+    old = {k: json.dumps(v) for k, v in flat_fields(stored)}
+    new = {k: json.dumps(v) for k, v in flat_fields(scene_to_dict(scene, units=False))}
     changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k)
                      and k not in _RESUME_MAY_CHANGE)
     if changed:

@@ -41,8 +41,8 @@ import numpy as np
 from . import rotations as rot
 from .contact import ground_contact, penalty_foundation, section_factors
 from .scene import Scene, ground_frame
-from .stimulus import (DiskRule, SectionTable, SourceArrays, disk_rule, finite_section,
-                       section_eigenstrain, section_table, source_arrays)
+from .stimulus import (DiskRule, SectionTable, SourceArrays, disk_rule, eigenstretch,
+                       finite_section, section_eigenstrain, section_table, source_arrays)
 
 jax.config.update("jax_enable_x64", True)
 
@@ -257,7 +257,7 @@ def contact_radius(mean_eps, p: RodParams):
     transverse part -nu_s eps* of the eigenstrain tensor, averaged over the disk)."""
     if not p.swelling:
         return None
-    return p.radius * (1.0 - p.nu_s * mean_eps)
+    return p.radius * eigenstretch(mean_eps, p.nu_s)[1]  # lambda_t of <eps*>
 
 
 def section_stresses(sig, kap, stiff, p: RodParams):

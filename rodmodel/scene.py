@@ -496,6 +496,20 @@ def builtin_scene(name: str) -> Scene:
 _ALIASES = {"light": "kind=light", "heat": "kind=heat"}
 
 
+def flat_fields(x, prefix: str = ""):
+    """(dotted key, value) pairs of a nested scene dict (`scene_to_dict`), lists as
+    key# (their length) and key[i]: what comparisons of two scenes' fields walk."""
+    if isinstance(x, dict):
+        for k, v in x.items():
+            yield from flat_fields(v, f"{prefix}.{k}" if prefix else k)
+    elif isinstance(x, (list, tuple)):
+        yield f"{prefix}#", len(x)
+        for i, v in enumerate(x):
+            yield from flat_fields(v, f"{prefix}[{i}]")
+    else:
+        yield prefix, x
+
+
 def with_updates(scene: Scene, updates: dict[str, Any]) -> Scene:
     """A copy of `scene` with dotted-key updates, validated again.
 

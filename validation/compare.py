@@ -83,6 +83,16 @@ def plot_paths(rod, fem, scene: Scene, path: Path) -> None:
     plt.close(fig)
 
 
+def _stored_3d(scene: Scene, state):
+    """The 3D model on a stored state's own mesh and that state (`fem3d.simulate.
+    stored_state`): (model, DynState, exact)."""
+    from fem3d.simulate import build_model, checkpoint_mesh, stored_state
+
+    model, _ = build_model(scene, checkpoint_mesh(state))  # its own mesh: no interpolation
+    st, exact = stored_state(state, scene, model)
+    return model, st, exact
+
+
 def steady_shapes(scene: Scene, state, n_elements: int = 64, points: int = 11) -> dict:
     """The shape of a stored 3D state (a run directory or a state file of
     ``fem3d.simulate.export_state``, e.g. ``validation/states/light-angle-medium.npz``)
@@ -90,13 +100,11 @@ def steady_shapes(scene: Scene, state, n_elements: int = 64, points: int = 11) -
     ``n_elements``): along the arc length, each section's centre height above the
     ground and the local curvature, plus chord, spin and CM speed. Where two steady
     velocities differ, this says whether the rods lie differently on the ground."""
-    from fem3d.simulate import build_model, checkpoint_mesh, stored_state
     from rodmodel.measures import local_curvature
     from rodmodel.scene import ground_frame, with_updates
     from rodmodel.steady import solve_steady
 
-    model, _ = build_model(scene, checkpoint_mesh(state))  # its own mesh: no interpolation
-    st, _ = stored_state(state, scene, model)
+    model, st, _ = _stored_3d(scene, state)
     c3 = model.centreline(st.u)
     v_cm = model.node_mass @ st.v.reshape(-1, 3) / model.node_mass.sum()
     # the shape only: the stability eigenvalues (a second compile) are not needed
@@ -134,7 +142,6 @@ def dissipation_profile(scene: Scene, state, n_elements: int = 60, bins: int = 1
     differ, this says where."""
     import jax.numpy as jnp
 
-    from fem3d.simulate import build_model, checkpoint_mesh, stored_state
     from rodmodel import rod
     from rodmodel import rotations as rot
     from rodmodel.scene import with_updates
@@ -146,8 +153,7 @@ def dissipation_profile(scene: Scene, state, n_elements: int = 60, bins: int = 1
         k = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, bins - 1)
         return np.bincount(k, weights=power, minlength=bins)
 
-    model, _ = build_model(scene, checkpoint_mesh(state))
-    st, _ = stored_state(state, scene, model)
+    model, st, _ = _stored_3d(scene, state)
     X = model.mesh.p.T
     s3 = (X[model.mesh.t].mean(axis=0)[:, 0] - X[:, 0].min()) / scene.rod.length
     split = model.viscous_power_split(st)
@@ -203,11 +209,10 @@ def rod_state_of_3d(scene: Scene, model, state):
     X0 = model.mesh.p.T.reshape(nl, ns, 3)
     x = model.positions(state.u).reshape(nl, ns, 3)
     v = np.asarray(state.v).reshape(nl, ns, 3)
-    mass = m.sum(axis=1)[:, None]
-    c = np.einsum("ln,lni->li", m, x) / mass
-    vc = np.einsum("ln,lni->li", m, v) / mass
+    c = model.centreline(state.u)  # the layers' mass centres
+    vc = np.einsum("ln,lni->li", m, v) / m.sum(axis=1)[:, None]
     r = x - c[:, None]
-    r0 = X0 - (np.einsum("ln,lni->li", m, X0) / mass)[:, None]
+    r0 = X0 - model.centreline(np.zeros_like(state.u))[:, None]
 
     layer_R = np.array([_nearest_rotation(np.einsum("n,ni,nj->ij", m[k], r[k], r0[k]))
                         for k in range(nl)])
@@ -240,12 +245,10 @@ def same_state(scene: Scene, state) -> dict:
     differ, this says whether the section law does at the same kinematics."""
     import jax.numpy as jnp
 
-    from fem3d.simulate import build_model, checkpoint_mesh, stored_state
     from rodmodel import rod
     from rodmodel import rotations as rot
 
-    model, _ = build_model(scene, checkpoint_mesh(state))
-    st, exact = stored_state(state, scene, model)
+    model, st, exact = _stored_3d(scene, state)
     sc, p, y = rod_state_of_3d(scene, model, st)
     N = p.n
     ys = rod.to_scaled(jnp.asarray(y), p)

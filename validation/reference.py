@@ -17,7 +17,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rodmodel.scene import Scene, SceneError, builtin_scene, scene_to_dict, with_updates
+from rodmodel.scene import (Scene, SceneError, builtin_scene, flat_fields, scene_to_dict,
+                            with_updates)
 from rodmodel.units import to_si
 
 __all__ = ["ReferencePoint", "load_points", "same_physics", "reference_for", "DEFAULT_PATH"]
@@ -107,23 +108,11 @@ def load_points(path: Path | str = DEFAULT_PATH) -> list[ReferencePoint]:
     return [_point(d, f"{path.name}: point {i + 1}") for i, d in enumerate(data.get("point", []))]
 
 
-def _flat(x, prefix=""):
-    if isinstance(x, dict):
-        for k, v in x.items():
-            yield from _flat(v, f"{prefix}.{k}" if prefix else k)
-    elif isinstance(x, (list, tuple)):
-        yield f"{prefix}#", len(x)
-        for i, v in enumerate(x):
-            yield from _flat(v, f"{prefix}[{i}]")
-    else:
-        yield prefix, x
-
-
 def same_physics(a: Scene, b: Scene, rtol: float = 1e-9) -> bool:
     """Whether two scenes describe the same physical set-up (the sections of PHYSICS
     equal, numbers to ``rtol``), whatever their names, run and model settings."""
-    fa = dict(_flat({k: v for k, v in scene_to_dict(a, units=False).items() if k in PHYSICS}))
-    fb = dict(_flat({k: v for k, v in scene_to_dict(b, units=False).items() if k in PHYSICS}))
+    fa = dict(flat_fields({k: v for k, v in scene_to_dict(a, units=False).items() if k in PHYSICS}))
+    fb = dict(flat_fields({k: v for k, v in scene_to_dict(b, units=False).items() if k in PHYSICS}))
     if fa.keys() != fb.keys():
         return False
     for k, x in fa.items():
