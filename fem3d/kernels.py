@@ -434,10 +434,12 @@ def element_viscous_piola(F, Fdot, eps, mat: Material, wdet, bbar: bool = False)
     bending (modes solved for elastic equilibrium) the pointwise viscous couple is
     1.093 beta E I kdot on a 16x2x8 rod, the B-bar one 1.026, the F-bar elastic one
     1.026 E I k (in the dynamics, where the modes follow the rates, plain bending
-    creeps the same with either).  Why not the default: in rolling, where the
-    eigenstrain's own (volumetric) rate enters, it moves the 3D speed by -1.7% on
-    16x1x14 and by more than +25% on the medium mesh (README, fem3d), an open mesh
-    question; the stored reference runs are pointwise."""
+    creeps the same with either).  Why not the default: in rolling it moves the 3D
+    speed by -1.7% on 16x1x14 and by +31% on the medium mesh, while the rolling
+    section solved alone (fem3d.section) carries the same couples with either to 0.1%;
+    the B-bar rod's sections carry 18-51% less than that section does at their
+    kinematics, the pointwise rod's the same to 2% (README, fem3d): B-bar's speed-up
+    is an artefact of the whole rod's elongated hexes."""
     if not bbar:
         return viscous_piola(F, Fdot, eps, mat)
     tr = natural_rate_trace(F, Fdot, eps, mat.nu_s)

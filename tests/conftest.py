@@ -20,7 +20,7 @@ FILE_SECONDS = {
     "test_catalogue.py": 100, "test_integrate.py": 97, "test_compare_heat.py": 150,
     "test_steady.py": 80, "test_fem3d_dynamics.py": 76, "test_stress.py": 90,
     "test_fem3d_contact.py": 53, "test_fem3d_static.py": 90, "test_contact.py": 25,
-    "test_fem3d_kernels.py": 22, "test_reference.py": 25,
+    "test_fem3d_kernels.py": 22, "test_reference.py": 25, "test_fem3d_section.py": 35,
 }
 
 

@@ -18,6 +18,7 @@ import numpy as np
 from rodmodel.measures import ground_coordinates, mass_centre
 from rodmodel.output import jsonable
 from rodmodel.scene import Scene
+from validation.section import viscous_split_couple
 
 COMPARED = ("mean_velocity", "steady_velocity", "spin_rate", "heading_change",
             "radius_of_curvature")
@@ -267,6 +268,16 @@ def same_state(scene: Scene, state) -> dict:
                "rod elastic": res["m_elastic"][:, :2], "rod viscous": res["m_viscous"][:, :2]}
     moments["3D total"] = moments["3D elastic"] + moments["3D viscous"]
     moments["rod total"] = moments["rod elastic"] + moments["rod viscous"]
+    # the continuum section's split of the same total (validation.section): the rod's
+    # eigen-curvature and spin at its interior nodes
+    r = sc.rod
+    kstar = np.asarray(rod.section_law(st.t, jnp.asarray(frames), p)[1])[:, :2]
+    spin = np.asarray(y[:N, rod.W][:, 2])
+    extra = viscous_split_couple(0.5 * (kstar[:-1] + kstar[1:]), 0.5 * (spin[:-1] + spin[1:]),
+                                 sc.damping.time, r.youngs_modulus, r.poisson_ratio,
+                                 r.stimulus_poisson_ratio, math.pi * r.radius**4 / 4)
+    moments["rod + section viscous"] = moments["rod viscous"] + extra
+    moments["rod + section elastic"] = moments["rod elastic"] - extra
     rms = {k: float(np.sqrt(np.mean(np.sum(a**2, axis=1)))) for k, a in moments.items()}
     return {"exact": exact, "t": float(st.t), "n_elements": N, "s": s_node.tolist(),
             "spin_rate": {"3D": float(model.spin(st.u, st.v)),
@@ -276,11 +287,100 @@ def same_state(scene: Scene, state) -> dict:
                       "rod": {k: float(a) for k, a in rod.power_budget(st.t, ys, p).items()}}}
 
 
+def section_alone(scene: Scene, state, resolutions=("24x3", "48x6"), s: float = 0.5,
+                  steps_per_turn: int = 96, turns: float = 1.25) -> dict:
+    """The section of a stored 3D state nearest s (fraction of the length), solved alone
+    (`fem3d.section.Slice`: a one-layer slice of the 3D model's law in generalized
+    plane strain, turning at the state's spin through its light, at its curvature)
+    on each section mesh of ``resolutions`` ("AROUNDxRINGS"; thickness 3x the edge
+    around), beside the 3D state's own couples there and the rod model's (the
+    scene's section law) put into the same kinematics. Couples (m_1, m_2) (N m) in
+    the rod's node frame; each slice's the mean of its last quarter turn (the O-grid's
+    fourfold ripple). Steady rolling is assumed: the curvature and the light steady
+    in the lab while the material turns."""
+    import jax.numpy as jnp
+
+    from fem3d import kernels as kn
+    from fem3d.section import SectionLoad, Slice
+    from rodmodel import rod
+    from rodmodel import rotations as rot
+    from rodmodel.stimulus import mask_fraction, schedule_factor, source_arrays
+
+    model, st, exact = _stored_3d(scene, state)
+    sc, p, y = rod_state_of_3d(scene, model, st)
+    src = source_arrays(sc)
+    if src.count != 1:
+        raise ValueError("section_alone: one stimulus source only (the slice turns one light)")
+    N = p.n
+    ys = rod.to_scaled(jnp.asarray(y), p)
+    res = {k: np.asarray(a) for k, a in rod.section_resultants(st.t, ys, p).items()}
+    _, (_, kap), _ = rod.strain_rates(jnp.asarray(y), p)
+    frames = np.asarray(rot.to_matrix(rot.normalize(jnp.asarray(y[:N, rod.Q]))))
+    node_frames = np.array([_nearest_rotation(a) for a in frames[:-1] + frames[1:]])
+    s_node = np.arange(1, N) / N
+    i = int(np.argmin(np.abs(s_node - s)))
+    spin = np.asarray(y[:N, rod.W][:, 2])
+    ub = node_frames[i].T @ np.asarray(src.direction[0])
+    ob = float(np.hypot(ub[0], ub[1]))
+    s_i = np.array([s_node[i]])
+    amp = float(src.amplitude[0] * schedule_factor(src, float(st.t))[0]
+                * mask_fraction(s_i, s_i, src.mask)[0, 0])
+    load = SectionLoad(tuple(np.asarray(kap)[i, :2].tolist()), float(0.5 * (spin[i] + spin[i + 1])),
+                       tuple((ub[:2] / ob).tolist()), ob, amp, float(src.depth[0]))
+    sm = model.section_moments(st)
+
+    def at_node(a):
+        lab = np.array([np.interp(s_node[i], sm["s"], a[:, k]) for k in range(3)])
+        return (node_frames[i].T @ lab)[:2]
+
+    r = sc.rod
+    mat = kn.material(r.youngs_modulus, r.poisson_ratio, r.stimulus_poisson_ratio,
+                      sc.damping.time)
+    slices = {}
+    for spec in resolutions:
+        na, nr = (int(v) for v in spec.split("x"))
+        sl = Slice(r.radius, 3.0 * 2.0 * math.pi * r.radius / na, na, nr, mat,
+                   bool(sc.fem3d.viscous_bbar))
+        out = sl.roll(load, steps_per_turn=steps_per_turn, turns=turns)
+        k = max(1, steps_per_turn // 4)
+        slices[spec] = {key: out[key][-k:].mean(axis=0).tolist()
+                        for key in ("elastic", "viscous", "viscous_uniaxial")}
+    return {"t": float(st.t), "s": float(s_node[i]), "load": load.__dict__,
+            "3D": {k: at_node(sm[k]).tolist() for k in ("elastic", "viscous", "viscous_uniaxial")},
+            "rod": {"elastic": res["m_elastic"][i, :2].tolist(),
+                    "viscous": res["m_viscous"][i, :2].tolist(),
+                    "section_law": sc.rod_model.section_law},
+            "slices": slices}
+
+
+def print_section_alone(d: dict) -> None:
+    ld = d["load"]
+    print(f"the section at s/L = {d['s']:.3f} of the 3D state at t = {d['t']:.4g} s, solved "
+          f"alone (fem3d.section): curvature {np.hypot(*ld['kappa']):.1f} 1/m, spin "
+          f"{ld['omega']:.3f} rad/s, eps* {ld['amplitude']:.3g}")
+    print(f"{'couple |m| (uN m)':26s}{'elastic':>10s}{'viscous':>10s}{'uniaxial':>10s}"
+          f"{'total':>10s}{'visc/uni':>10s}")
+
+    def row(name, m):
+        e, v = np.asarray(m["elastic"]), np.asarray(m["viscous"])
+        u = np.asarray(m["viscous_uniaxial"]) if "viscous_uniaxial" in m else None
+        cells = [np.hypot(*e), np.hypot(*v), np.hypot(*u) if u is not None else float("nan"),
+                 np.hypot(*(e + v))]
+        ratio = cells[1] / cells[2] if u is not None else float("nan")
+        print(f"{name:26s}" + "".join(f"{1e6 * c:10.3f}" for c in cells) + f"{ratio:10.4f}")
+
+    row("3D state", d["3D"])
+    for spec, m in d["slices"].items():
+        row(f"slice {spec}", m)
+    row(f"rod model ({d['rod']['section_law']} law)", d["rod"])
+
+
 def print_same_state(d: dict) -> None:
     print(f"3D state at t = {d['t']:.4g} s ({'its own' if d['exact'] else 're-solved'} "
           f"incompatible modes), rod model at its kinematics ({d['n_elements']} elements); "
           f"spin 3D {d['spin_rate']['3D']:.4f}, rod {d['spin_rate']['rod']:.4f} rad/s")
-    keys = ("3D elastic", "rod elastic", "3D viscous", "3D viscous uniaxial", "rod viscous")
+    keys = ("3D elastic", "rod elastic", "rod + section elastic", "3D viscous",
+            "3D viscous uniaxial", "rod viscous", "rod + section viscous")
     print("bending moment |m| (uN m) along the rod:")
     print(f"{'s/L':>6s}" + "".join(f"{k:>21s}" for k in keys))
     s = d["s"]
@@ -291,6 +391,9 @@ def print_same_state(d: dict) -> None:
     print(f"3D viscous / its uniaxial part {r['3D viscous'] / r['3D viscous uniaxial']:.4f}; "
           f"3D uniaxial viscous / rod viscous {r['3D viscous uniaxial'] / r['rod viscous']:.4f}; "
           f"3D total / rod total {r['3D total'] / r['rod total']:.4f}")
+    print(f"the continuum section's split (validation.section, linear theory): viscous / "
+          f"the law's {r['rod + section viscous'] / r['rod viscous']:.4f}, elastic / the "
+          f"law's {r['rod + section elastic'] / r['rod elastic']:.4f}")
     for name in ("3D", "rod"):
         pw = d["power"][name]
         print(f"power, {name:3s} (uW): " + ", ".join(f"{k} {1e6 * v:.1f}" for k, v in pw.items()))
@@ -352,6 +455,9 @@ if __name__ == "__main__":
     ap.add_argument("--same-state", action="store_true",
                     help="also the rod model put into the 3D state's kinematics: both "
                          "models' section bending moments and power budgets there")
+    ap.add_argument("--section", nargs="+", default=None, metavar="AROUNDxRINGS",
+                    help="also the middle section solved alone (fem3d.section) on these "
+                         "section meshes, e.g. --section 24x3 48x6 96x12")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="scene updates, e.g. rod_model.section_law=finite; the 3D state "
                          "was run with its own physics, which the scene must repeat: "
@@ -365,3 +471,5 @@ if __name__ == "__main__":
         print_dissipation(dissipation_profile(scene, args.state, args.elements))
     if args.same_state:
         print_same_state(same_state(scene, args.state))
+    if args.section:
+        print_section_alone(section_alone(scene, args.state, args.section))

@@ -1,0 +1,77 @@
+"""The 3D model's cross-section alone (fem3d.section): a rolling slice against Saint-
+Venant bending and its rate, and, lit at small amplitude, against the continuum
+section of linear theory (validation.section), an independent closed form."""
+import math
+
+import numpy as np
+import pytest
+
+from fem3d import kernels as kn
+from fem3d.mesh import polygon_section
+from fem3d.section import SectionLoad, Slice
+from rodmodel.stimulus import section_factors
+from validation.section import couple_of_moment, viscous_split_couple
+
+R, E, NU, BETA = 0.29e-3, 1e7, 0.45, 0.0786
+# the stored medium state's middle section (validation/states/light-angle-medium.npz,
+# the rod model put into its kinematics): curvature, spin, light in the body frame
+KAPPA = np.array([-201.59, 309.50])
+OMEGA = -9.2064
+LIGHT = (-0.11260, 0.99364)
+
+
+def _steady(slice_, load, steps=48):
+    res = slice_.roll(load, steps_per_turn=steps, turns=1.25)
+    k = steps // 4  # the last quarter turn: the O-grid's fourfold ripple averages out
+    return {key: res[key][-k:].mean(axis=0) for key in ("elastic", "viscous", "viscous_uniaxial")}
+
+
+def _uniaxial_rate_couple(kappa, omega, inertia):
+    """beta E I dkappa/dt of the steadily turning curvature, as a couple (m_1, m_2)."""
+    mk = inertia * np.array([-kappa[1], kappa[0]])  # moment vector of the fibre strain
+    return BETA * E * couple_of_moment(omega * np.array([mk[1], -mk[0]]))
+
+
+def test_an_unlit_rolling_slice_is_saint_venant_bending_and_its_rate():
+    """No light, a tenth of the rolling curvature (surface strain 1%): the slice's
+    elastic couple is E I kappa and its viscous couple beta E I dkappa/dt (the material
+    turning through a steady curvature), I the 24-gon's (fem3d.mesh.polygon_section);
+    within 1.5% (measured: 0.4% and 0.8%, the 24x3 hexes' own error; at the full
+    curvature, 10% strain, the viscous couple is 3% above the small-strain form)."""
+    kappa = 0.1 * KAPPA
+    s = Slice(R, 0.224e-3, 24, 3, kn.material(E, NU, 0.5, BETA))
+    m = _steady(s, SectionLoad(tuple(kappa), OMEGA, LIGHT, 1.0, 0.0, R))
+    I = math.pi * R**4 / 4 * polygon_section(24)[1]
+    elastic = E * I * kappa
+    assert np.linalg.norm(m["elastic"] - elastic) < 0.015 * np.linalg.norm(elastic)
+    rate = _uniaxial_rate_couple(kappa, OMEGA, I)
+    for key in ("viscous", "viscous_uniaxial"):
+        assert np.linalg.norm(m[key] - rate) < 0.015 * np.linalg.norm(rate)
+
+
+@pytest.mark.parametrize("nu_s", [0.5, 0.45])
+def test_a_slice_lit_at_small_amplitude_splits_its_couples_as_linear_theory_says(nu_s):
+    """alpha_t0 = -0.001 (the middle state's kinematics scaled with the amplitude): the
+    3D kernels' section carries the elastic and viscous couples of the continuum
+    section of linear theory (the uniaxial law's, less and plus
+    validation.section.viscous_split_couple), not the uniaxial law's: at nu_s = 0.5
+    the viscous couple is ~17% below beta E I dkappa/dt and the elastic one ~13% below
+    E I (kappa - kappa*); at nu_s = nu both are the law's.  Within 2% of the couple
+    (24x3 section, its 24-gon's I; measured at nu_s = 0.5: 1.0% viscous, 0.2% elastic.
+    The 3D law's departure from linear theory is of first order in the amplitude:
+    2-4% at -0.01, and at -0.19 the viscous couple is 1.25x its uniaxial part, where
+    linear theory says 0.83, README)."""
+    amp = -0.001
+    kappa = KAPPA * amp / -0.19
+    s = Slice(R, 0.224e-3, 24, 3, kn.material(E, NU, nu_s, BETA))
+    m = _steady(s, SectionLoad(tuple(kappa), OMEGA, LIGHT, 1.0, amp, R))
+    I = math.pi * R**4 / 4 * polygon_section(24)[1]
+    centre = -(amp * section_factors(1.0)[1][0] / R) * np.array(LIGHT)
+    kstar = np.array([-centre[1], centre[0]])
+    extra = viscous_split_couple(kstar[None], np.array([OMEGA]), BETA, E, NU, nu_s, I)[0]
+    viscous = _uniaxial_rate_couple(kappa, OMEGA, I) + extra
+    elastic = E * I * (kappa - kstar) - extra
+    assert np.linalg.norm(m["viscous"] - viscous) < 0.02 * np.linalg.norm(viscous)
+    assert np.linalg.norm(m["elastic"] - elastic) < 0.02 * np.linalg.norm(elastic)
+    if nu_s == 0.5:  # the split is there, and larger than the tolerance
+        assert np.linalg.norm(extra) > 0.12 * np.linalg.norm(viscous)

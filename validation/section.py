@@ -1,0 +1,197 @@
+"""The continuum cross-section of a lit rod in linear theory: what a rod's uniaxial
+section law leaves out, and what it does not.
+
+A rod's section law (both of the rod model's) assumes a uniaxial stress state: each
+fibre carries E (eps_zz - eps*) + beta E d eps_zz/dt and the section contracts freely.
+In the continuum (small strain, Kelvin-Voigt stress beta C : d eps/dt on the total
+strain, DESIGN.md) a slender rod's section is in generalized plane strain: eps_zz =
+a + k.q (plane sections) and the in-plane displacement makes the in-plane stress
+vanish where it can.  With W = eps + beta d eps/dt (compatible: the strain of
+u + beta du/dt) the stress is sigma = C : (W - eps*), so the section problem for W is
+the static one.  Its in-plane strain is -nu W_zz (compatible: linear in q) plus the
+response P to the eigenstrain tensor eps* (D D - nu_s (I - D D)), whose in-plane load
+(stress -f I before the section relaxes) is
+
+    f = [lam (1 - 2 nu_s) - 2 mu nu_s] eps* = 2 mu (nu - nu_s) / (1 - 2 nu) eps*,
+
+zero when nu_s = nu.  Then
+
+    sigma_zz = E eps_zz + lam tr p - [lam (1 - 2 nu_s) + 2 mu] eps*   (elastic)
+             + beta E d eps_zz/dt + beta lam d tr p/dt                  (viscous)
+
+with p + beta dp/dt = P along the material.  **The total couple is the uniaxial law's,
+for any nu and nu_s**: sigma_zz = E (W_zz - eps*) + nu (sigma_11 + sigma_22), and
+every first moment int sigma_ab q_c dA of the in-plane stress vanishes by equilibrium
+on a traction-free section (div(sigma_a. q_b q_c) = sigma_ab q_c + sigma_ac q_b).  So
+the Poisson ratio leaves the rod's bending law alone; it moves only the split between
+its elastic and viscous couples: in rolling the material turns through the lit pattern
+at the spin rate omega, p lags P, and lam (9 mu at nu = 0.45) carries its rate into the
+viscous couple and its lag, with the opposite sign, into the elastic one.
+
+Only the first angular harmonic of a field makes a couple, and the disk's plane
+problem maps each harmonic to itself, so the lag acts on moment vectors: for a
+pattern steady in the lab, the material rate of a moment vector a is
+D a = omega (a_2, -a_1) (the material turns at omega about the rod axis), and
+m[p] = (1 + beta D)^-1 m[P], m[P] = 2 (nu - nu_s) m[eps*] exactly
+(:func:`in_plane_trace_factor`).
+
+Linear theory: at the paper's eigenstrain (|eps*| up to 0.19) the terms of second
+order (the eigenstretch's own incompatibility, lambda_t (1 - nu e) not linear over the
+section; the natural configuration's rates, scaled by lambda_a^2 / lambda_t^2 = 0.56
+on the lit surface) are as large as the first-order mismatch 0.05 eps*, so there this
+is an order-of-magnitude guide, not a reference (README, Known discrepancies).
+
+The plane-strain solve (scikit-fem, P2 triangles on the unit disk, rigid motions
+pinned) checks the identity and the thick-cylinder closed form (tests/test_section.py).
+Units SI; q = (q_1, q_2) section coordinates (m); moment vectors m[g] = int g q dA.
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+from rodmodel.stimulus import disk_depth
+
+
+def lame(E: float, nu: float) -> tuple[float, float]:
+    """(lam, mu) (Pa) of Young's modulus E (Pa) and Poisson ratio nu."""
+    return E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), E / (2.0 * (1.0 + nu))
+
+
+def in_plane_load_factor(E: float, nu: float, nu_s: float) -> float:
+    """f / eps* (Pa): the in-plane load of a unit eigenstrain (module doc)."""
+    lam, mu = lame(E, nu)
+    return lam * (1.0 - 2.0 * nu_s) - 2.0 * mu * nu_s
+
+
+@lru_cache(maxsize=8)
+def _unit_disk(nu: float, refine: int):
+    """The unit disk's plane-strain stiffness (E = 1), factorised once: (basis, points
+    (2, nelem, nqp), weights (nelem, nqp), solve(rhs) -> displacement)."""
+    import skfem
+    from scipy.sparse.linalg import splu
+    from skfem.helpers import ddot, sym_grad, trace
+
+    lam, mu = lame(1.0, nu)
+    mesh = skfem.MeshTri.init_circle(refine)
+    basis = skfem.Basis(mesh, skfem.ElementVector(skfem.ElementTriP2()), intorder=6)
+
+    @skfem.BilinearForm
+    def stiffness(u, v, w):
+        eu, ev = sym_grad(u), sym_grad(v)
+        return lam * trace(eu) * trace(ev) + 2.0 * mu * ddot(eu, ev)
+
+    K = stiffness.assemble(basis)
+    # rigid motions pinned: the centre, and the rim point (1, 0)'s q_2 motion (the
+    # rotation); a self-equilibrated load does no work on them, so tr e is unaffected
+    centre = int(np.argmin(np.linalg.norm(mesh.p, axis=0)))
+    rim = int(np.argmax(mesh.p[0]))
+    fixed = np.array([basis.nodal_dofs[0, centre], basis.nodal_dofs[1, centre],
+                      basis.nodal_dofs[1, rim]])
+    free = np.setdiff1d(np.arange(basis.N), fixed)
+    lu = splu(K[free][:, free].tocsc())
+
+    def solve(b):
+        u = np.zeros(basis.N)
+        u[free] = lu.solve(b[free])
+        return u
+
+    x = basis.mapping.F(basis.quadrature[0])
+    return basis, x, basis.dx, solve
+
+
+def plane_strain_trace(load, nu: float, refine: int = 5):
+    """tr e (nelem, nqp) of a traction-free unit disk (E = 1) under the in-plane load
+    f (nelem, nqp) given at its quadrature points (:func:`disk_points`): the solution
+    of int lam tr e(u) tr e(v) + 2 mu e(u) : e(v) dA = int f tr e(v) dA (stress
+    lam tr e I + 2 mu e - f I, free on the rim).  tr e scales as f / E and does not
+    depend on the disk's size."""
+    import skfem
+    from skfem.helpers import sym_grad, trace
+
+    basis, _, _, solve = _unit_disk(float(nu), int(refine))
+
+    @skfem.LinearForm
+    def rhs(v, w):
+        return w.f * trace(sym_grad(v))
+
+    u = solve(rhs.assemble(basis, f=np.asarray(load, dtype=float)))
+    grad = basis.interpolate(u).grad
+    return grad[0, 0] + grad[1, 1]
+
+
+def disk_points(nu: float, refine: int = 5):
+    """Quadrature points (2, nelem, nqp) and weights (nelem, nqp) of the unit disk."""
+    _, x, dx, _ = _unit_disk(float(nu), int(refine))
+    return x, dx
+
+
+def unit_pattern(q1, q2, z: float):
+    """exp(-xi / d) on the unit disk lit along +q_2, z = d |u_perp| / R the
+    dimensionless penetration (xi from rodmodel.stimulus.disk_depth)."""
+    q = np.stack([q1, q2, np.zeros_like(q1)], axis=-1)
+    xi = disk_depth(q, np.array([0.0, 1.0, 0.0]), 1.0, 1.0)
+    return np.exp(-xi / z)
+
+
+def moment_factors(z, nu: float, nu_s: float, refine: int = 5):
+    """Moments of a unit eigenstrain pattern lit along +q_2 (penetration z (n,)) over
+    R^3, along q_2 (the q_1 parts vanish by symmetry): (eigen (n,), trace (n,)),
+
+    eigen   int eps* q_2 dA / R^3 (= (pi/4) c(z) of rodmodel.stimulus.section_factors)
+    trace   int tr P q_2 dA / R^3: the volumetric moment of the in-plane strain P.
+    """
+    z = np.atleast_1d(np.asarray(z, dtype=float))
+    x, dx = disk_points(nu, refine)
+    fac = in_plane_load_factor(1.0, nu, nu_s)
+    eigen, trace = [], []
+    for zz in z:
+        eps = unit_pattern(x[0], x[1], zz)
+        eigen.append(np.sum(eps * x[1] * dx))
+        trace.append(np.sum(plane_strain_trace(fac * eps, nu, refine) * x[1] * dx))
+    return np.array(eigen), np.array(trace)
+
+
+def couple_of_moment(M):
+    """A rod's section couple (m_1, m_2) = int sigma_zz (q_2, -q_1) dA of the moment
+    vector M = int sigma_zz q dA (..., 2): the fibre strain of the (Darboux) curvature
+    kappa is kappa_1 q_2 - kappa_2 q_1 (rodmodel.stimulus.finite_section)."""
+    M = np.asarray(M)
+    return np.stack([M[..., 1], -M[..., 0]], axis=-1)
+
+
+def in_plane_trace_factor(nu: float, nu_s: float) -> float:
+    """m[tr P] / m[eps*] = 2 (nu - nu_s): the volumetric moment of the section's in-plane
+    strain per moment of the eigenstrain (f / eps* / (lam + mu)), exactly, for any
+    pattern: with the test field v of strain q_2 I / (2 (lam + mu))
+    (compatible, as q_2 is harmonic; its stress is q_2 I) the weak form of
+    :func:`plane_strain_trace` gives int tr e q_2 dA = int f q_2 dA / (lam + mu)."""
+    lam, mu = lame(1.0, nu)
+    return in_plane_load_factor(1.0, nu, nu_s) / (lam + mu)
+
+
+def viscous_split_couple(kstar, omega, beta: float, E: float, nu: float, nu_s: float,
+                         inertia: float):
+    """The viscous couple (N, 2) (N m) the continuum section has beyond the linear
+    section law's beta B dkappa/dt in steady rolling; its elastic couple has as much
+    less, so the total is the law's (module doc).
+
+    kstar: (N, 2) the eigen-curvature (Darboux, body components d1, d2, 1/m), so that
+    m[eps*] = -I (centre of curvature) = I (-kstar_2, kstar_1); omega: (N,) spin about
+    the rod axis (rad/s); beta (s), E (Pa), nu, nu_s; inertia I (m^4).  The couple of
+    lam beta D m[p], m[p] = (1 + beta D)^-1 m[P], m[P] = in_plane_trace_factor m[eps*]:
+    2 lam (nu - nu_s) beta D (1 + beta D)^-1 m[eps*] (-0.31 E beta ... at nu = 0.45,
+    nu_s = 0.5; zero at nu_s = nu or nu = 0)."""
+    lam, _ = lame(E, nu)
+    kstar = np.asarray(kstar, float)
+    omega = np.asarray(omega, float)
+    meps = inertia * np.stack([-kstar[:, 1], kstar[:, 0]], axis=-1)
+    mP = in_plane_trace_factor(nu, nu_s) * meps
+    bw = beta * omega
+    # (1 + beta D)^-1 with D a = omega (a_2, -a_1)
+    mp = np.stack([mP[:, 0] - bw * mP[:, 1], bw * mP[:, 0] + mP[:, 1]], axis=-1) \
+        / (1.0 + bw**2)[:, None]
+    Dmp = omega[:, None] * np.stack([mp[:, 1], -mp[:, 0]], axis=-1)
+    return couple_of_moment(beta * lam * Dmp)
