@@ -75,3 +75,30 @@ def test_a_slice_lit_at_small_amplitude_splits_its_couples_as_linear_theory_says
     assert np.linalg.norm(m["elastic"] - elastic) < 0.02 * np.linalg.norm(elastic)
     if nu_s == 0.5:  # the split is there, and larger than the tolerance
         assert np.linalg.norm(extra) > 0.12 * np.linalg.norm(viscous)
+
+
+def test_the_stored_rolling_states_sections_are_the_law_s_section():
+    """The stored medium state (pointwise law): its middle section, solved alone on the
+    medium mesh's 24x3 section at the kinematics the rod model is put into there,
+    carries the couples the whole 3D rod's stresses carry (measured: elastic 0.3%,
+    viscous 2.1%, uniaxial 0.5%, their sum 0.8%); within 4%.  The B-bar run's sections
+    do not (18-51% off away from the middle, README), which is why B-bar is not the
+    default."""
+    from rodmodel.scene import load_scene
+    from validation.compare import section_alone
+
+    d = section_alone(load_scene("light-angle"), "validation/states/light-angle-medium.npz",
+                      ("24x3",))
+    a, b = d["3D"], d["slices"]["24x3"]
+    for key in ("elastic", "viscous", "viscous_uniaxial"):
+        assert np.linalg.norm(np.subtract(a[key], b[key])) < 0.04 * np.linalg.norm(a[key]), key
+
+
+def test_a_section_mesh_that_cannot_work_is_refused_by_name():
+    from validation.compare import parse_section_mesh
+
+    assert parse_section_mesh("48x6") == (48, 6)
+    with pytest.raises(ValueError, match="AROUNDxRINGS"):
+        parse_section_mesh("48-6")
+    with pytest.raises(ValueError, match="n_around"):
+        parse_section_mesh("20x3")

@@ -234,6 +234,36 @@ def rod_state_of_3d(scene: Scene, model, state):
     return sc, p, y
 
 
+def _rod_in_3d(scene: Scene, state) -> dict:
+    """A stored 3D state and the rod model put into its kinematics (`rod_state_of_3d`),
+    with what both comparisons of one state read: the rod's section resultants, its
+    curvature, spins and node frames, the 3D section moments, and a map of 3D lab
+    moments to the rod's node frames (bending part)."""
+    import jax.numpy as jnp
+
+    from rodmodel import rod
+    from rodmodel import rotations as rot
+
+    model, st, exact = _stored_3d(scene, state)
+    sc, p, y = rod_state_of_3d(scene, model, st)
+    N = p.n
+    ys = rod.to_scaled(jnp.asarray(y), p)
+    res = {k: np.asarray(a) for k, a in rod.section_resultants(st.t, ys, p).items()}
+    _, (_, kap), _ = rod.strain_rates(jnp.asarray(y), p)
+    frames = np.asarray(rot.to_matrix(rot.normalize(jnp.asarray(y[:N, rod.Q]))))
+    node_frames = np.array([_nearest_rotation(a) for a in frames[:-1] + frames[1:]])
+    sm = model.section_moments(st)
+    s_node = np.arange(1, N) / N
+
+    def at_nodes(a):  # 3D lab moments -> the rod's node frames, bending part
+        lab = np.stack([np.interp(s_node, sm["s"], a[:, k]) for k in range(3)], axis=-1)
+        return np.einsum("nji,nj->ni", node_frames, lab)[:, :2]
+
+    return dict(model=model, st=st, exact=exact, sc=sc, p=p, y=y, ys=ys, res=res,
+                kappa=np.asarray(kap), frames=frames, node_frames=node_frames, s_node=s_node,
+                spin=np.asarray(y[:N, rod.W][:, 2]), at_nodes=at_nodes, sm=sm)
+
+
 def same_state(scene: Scene, state) -> dict:
     """Both models in one state: the stored 3D state and the rod model put into its
     kinematics (`rod_state_of_3d`, rod model settings from ``scene``). Returns, at the
@@ -247,22 +277,11 @@ def same_state(scene: Scene, state) -> dict:
     import jax.numpy as jnp
 
     from rodmodel import rod
-    from rodmodel import rotations as rot
 
-    model, st, exact = _stored_3d(scene, state)
-    sc, p, y = rod_state_of_3d(scene, model, st)
-    N = p.n
-    ys = rod.to_scaled(jnp.asarray(y), p)
-    res = {k: np.asarray(a) for k, a in rod.section_resultants(st.t, ys, p).items()}
-    frames = np.asarray(rot.to_matrix(rot.normalize(jnp.asarray(y[:N, rod.Q]))))
-    node_frames = np.array([_nearest_rotation(a) for a in frames[:-1] + frames[1:]])
-    sm = model.section_moments(st)
-    s_node = np.arange(1, N) / N
-
-    def at_nodes(a):  # 3D lab moments -> the rod's node frames, bending part
-        lab = np.stack([np.interp(s_node, sm["s"], a[:, k]) for k in range(3)], axis=-1)
-        return np.einsum("nji,nj->ni", node_frames, lab)[:, :2]
-
+    b = _rod_in_3d(scene, state)
+    model, st, sc, p, y, res, at_nodes = (b[k] for k in ("model", "st", "sc", "p", "y", "res",
+                                                         "at_nodes"))
+    sm = b["sm"]
     moments = {"3D elastic": at_nodes(sm["elastic"]), "3D viscous": at_nodes(sm["viscous"]),
                "3D viscous uniaxial": at_nodes(sm["viscous_uniaxial"]),
                "rod elastic": res["m_elastic"][:, :2], "rod viscous": res["m_viscous"][:, :2]}
@@ -271,20 +290,34 @@ def same_state(scene: Scene, state) -> dict:
     # the continuum section's split of the same total (validation.section): the rod's
     # eigen-curvature and spin at its interior nodes
     r = sc.rod
-    kstar = np.asarray(rod.section_law(st.t, jnp.asarray(frames), p)[1])[:, :2]
-    spin = np.asarray(y[:N, rod.W][:, 2])
+    kstar = np.asarray(rod.section_law(st.t, jnp.asarray(b["frames"]), p)[1])[:, :2]
+    spin = b["spin"]
     extra = viscous_split_couple(0.5 * (kstar[:-1] + kstar[1:]), 0.5 * (spin[:-1] + spin[1:]),
                                  sc.damping.time, r.youngs_modulus, r.poisson_ratio,
                                  r.stimulus_poisson_ratio, math.pi * r.radius**4 / 4)
     moments["rod + section viscous"] = moments["rod viscous"] + extra
     moments["rod + section elastic"] = moments["rod elastic"] - extra
     rms = {k: float(np.sqrt(np.mean(np.sum(a**2, axis=1)))) for k, a in moments.items()}
-    return {"exact": exact, "t": float(st.t), "n_elements": N, "s": s_node.tolist(),
-            "spin_rate": {"3D": float(model.spin(st.u, st.v)),
-                          "rod": float(np.mean(y[:N, rod.W][:, 2]))},
+    return {"exact": b["exact"], "t": float(st.t), "n_elements": p.n,
+            "s": b["s_node"].tolist(),
+            "spin_rate": {"3D": float(model.spin(st.u, st.v)), "rod": float(np.mean(spin))},
             "moments": {k: a.tolist() for k, a in moments.items()}, "rms": rms,
             "power": {"3D": model.power_budget(st),
-                      "rod": {k: float(a) for k, a in rod.power_budget(st.t, ys, p).items()}}}
+                      "rod": {k: float(a) for k, a in rod.power_budget(st.t, b["ys"], p).items()}}}
+
+
+def parse_section_mesh(spec: str) -> tuple[int, int]:
+    """"AROUNDxRINGS" -> (n_around, n_radial) of a section mesh, checked as
+    fem3d.mesh.MeshResolution checks them (ValueError naming the fix)."""
+    from fem3d.mesh import MeshResolution
+
+    try:
+        na, nr = (int(v) for v in str(spec).lower().split("x"))
+    except ValueError:
+        raise ValueError(f"section mesh {spec!r}: expected AROUNDxRINGS, e.g. 24x3 (the "
+                         "medium mesh's section) or 48x6") from None
+    MeshResolution(na, nr, 1).validate()
+    return na, nr
 
 
 def section_alone(scene: Scene, state, resolutions=("24x3", "48x6"), s: float = 0.5,
@@ -298,47 +331,31 @@ def section_alone(scene: Scene, state, resolutions=("24x3", "48x6"), s: float = 
     the rod's node frame; each slice's the mean of its last quarter turn (the O-grid's
     fourfold ripple). Steady rolling is assumed: the curvature and the light steady
     in the lab while the material turns."""
-    import jax.numpy as jnp
-
     from fem3d import kernels as kn
     from fem3d.section import SectionLoad, Slice
-    from rodmodel import rod
-    from rodmodel import rotations as rot
     from rodmodel.stimulus import mask_fraction, schedule_factor, source_arrays
 
-    model, st, exact = _stored_3d(scene, state)
-    sc, p, y = rod_state_of_3d(scene, model, st)
+    meshes = {spec: parse_section_mesh(spec) for spec in resolutions}
+    b = _rod_in_3d(scene, state)
+    st, sc, res, s_node, spin = (b[k] for k in ("st", "sc", "res", "s_node", "spin"))
     src = source_arrays(sc)
     if src.count != 1:
         raise ValueError("section_alone: one stimulus source only (the slice turns one light)")
-    N = p.n
-    ys = rod.to_scaled(jnp.asarray(y), p)
-    res = {k: np.asarray(a) for k, a in rod.section_resultants(st.t, ys, p).items()}
-    _, (_, kap), _ = rod.strain_rates(jnp.asarray(y), p)
-    frames = np.asarray(rot.to_matrix(rot.normalize(jnp.asarray(y[:N, rod.Q]))))
-    node_frames = np.array([_nearest_rotation(a) for a in frames[:-1] + frames[1:]])
-    s_node = np.arange(1, N) / N
     i = int(np.argmin(np.abs(s_node - s)))
-    spin = np.asarray(y[:N, rod.W][:, 2])
-    ub = node_frames[i].T @ np.asarray(src.direction[0])
+    frame = b["node_frames"][i]
+    ub = frame.T @ np.asarray(src.direction[0])
     ob = float(np.hypot(ub[0], ub[1]))
     s_i = np.array([s_node[i]])
     amp = float(src.amplitude[0] * schedule_factor(src, float(st.t))[0]
                 * mask_fraction(s_i, s_i, src.mask)[0, 0])
-    load = SectionLoad(tuple(np.asarray(kap)[i, :2].tolist()), float(0.5 * (spin[i] + spin[i + 1])),
+    load = SectionLoad(tuple(b["kappa"][i, :2].tolist()), float(0.5 * (spin[i] + spin[i + 1])),
                        tuple((ub[:2] / ob).tolist()), ob, amp, float(src.depth[0]))
-    sm = model.section_moments(st)
-
-    def at_node(a):
-        lab = np.array([np.interp(s_node[i], sm["s"], a[:, k]) for k in range(3)])
-        return (node_frames[i].T @ lab)[:2]
-
+    at_node = {k: b["at_nodes"](b["sm"][k])[i] for k in ("elastic", "viscous", "viscous_uniaxial")}
     r = sc.rod
     mat = kn.material(r.youngs_modulus, r.poisson_ratio, r.stimulus_poisson_ratio,
                       sc.damping.time)
     slices = {}
-    for spec in resolutions:
-        na, nr = (int(v) for v in spec.split("x"))
+    for spec, (na, nr) in meshes.items():
         sl = Slice(r.radius, 3.0 * 2.0 * math.pi * r.radius / na, na, nr, mat,
                    bool(sc.fem3d.viscous_bbar))
         out = sl.roll(load, steps_per_turn=steps_per_turn, turns=turns)
@@ -346,7 +363,7 @@ def section_alone(scene: Scene, state, resolutions=("24x3", "48x6"), s: float = 
         slices[spec] = {key: out[key][-k:].mean(axis=0).tolist()
                         for key in ("elastic", "viscous", "viscous_uniaxial")}
     return {"t": float(st.t), "s": float(s_node[i]), "load": load.__dict__,
-            "3D": {k: at_node(sm[k]).tolist() for k in ("elastic", "viscous", "viscous_uniaxial")},
+            "3D": {k: a.tolist() for k, a in at_node.items()},
             "rod": {"elastic": res["m_elastic"][i, :2].tolist(),
                     "viscous": res["m_viscous"][i, :2].tolist(),
                     "section_law": sc.rod_model.section_law},
@@ -463,6 +480,11 @@ if __name__ == "__main__":
                          "was run with its own physics, which the scene must repeat: "
                          "change only the rod model's settings")
     args = ap.parse_args()
+    for spec in args.section or ():
+        try:
+            parse_section_mesh(spec)
+        except ValueError as e:
+            ap.error(f"--section: {e}")
     own = Path(args.state) / "scene.toml"
     name = args.scene or (str(own) if own.is_file() else "light-angle")
     scene = with_updates(load_scene(name), parse_sets(args.set))

@@ -47,7 +47,6 @@ Units SI; q = (q_1, q_2) section coordinates (m); moment vectors m[g] = int g q 
 """
 from __future__ import annotations
 
-import math
 from functools import lru_cache
 
 import numpy as np
