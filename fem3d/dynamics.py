@@ -327,12 +327,16 @@ class DynamicModel:
     gravity : (3,) lab gravity vector (m/s^2)
     law : ContactLaw or None (no ground)
     stimulus : JAX-traceable callable (points (n, 3), centres (n, 3), axes (n, 3),
-        s_frac (n,), t) -> eps field (n,) at current points whose section
+        s_frac (n,), t, surface=None) -> eps field (n,) at current points whose section
         centres and unit axes are given (e.g. :func:`rodmodel.stimulus.point_eigenstrain`
-        with xp = jax.numpy), or None
+        with xp = jax.numpy), surface (n, m, 3) each point's section boundary polygon
+        (current positions) when ``surface_depth``, or None
     response_time : tau_r (s)
     pushes : list of (start, duration, (3,) lab acceleration)
     radius : rod radius R (m)
+    surface_depth : measure the eigenstrain's depth to each section's current
+        boundary polygon (``fem3d.surface_depth``) instead of through the disk of the
+        reference radius about its current centre
     eigenstrain_tangent : put d f / d eps d eps / d u (the Eulerian eigenstrain
         moves with the material) into the Newton step, by GMRES preconditioned
         with the sparse tangent.  Off by default: measured on light-angle
@@ -345,7 +349,7 @@ class DynamicModel:
     def __init__(self, mesh, mat: kn.Material, rho: float, gravity, radius: float, *,
                  law: Optional[ContactLaw] = None, stimulus=None, response_time: float = 0.0,
                  pushes=(), n_circ: int = 8, eigenstrain_tangent: bool = False,
-                 viscous_bbar: bool = False):
+                 viscous_bbar: bool = False, surface_depth: bool = False):
         self.mesh = mesh
         self.mat = mat
         self.rho = float(rho)
@@ -397,6 +401,21 @@ class DynamicModel:
         ns = int(np.sum(np.abs(mesh.p[0] - x0) < 1e-9 * (x1 - x0)))
         self.n_section_nodes = ns
         self.n_layers = mesh.nvertices // ns
+        self.surface_depth = bool(surface_depth)
+        if self.surface_depth:
+            # each Gauss station's boundary polygon: the lateral nodes of its two node
+            # layers (in order around), interpolated to the station's place along x
+            P = mesh.p.T.reshape(self.n_layers, ns, 3)
+            off = P[0] - P[0].mean(axis=0)
+            r = np.hypot(off[:, 1], off[:, 2])
+            rim = np.where(r > r.max() * (1.0 - 1e-6))[0]
+            self.rim = rim[np.argsort(np.arctan2(off[rim, 2], off[rim, 1]))]
+            xl = P[:, 0, 0]
+            xs_station = np.bincount(self.station.ravel(), weights=(self.geometry_np.wdet * xq[
+                ..., 0]).ravel(), minlength=self.n_stations) / self.station_w
+            L = np.clip(np.searchsorted(xl, xs_station) - 1, 0, self.n_layers - 2)
+            self.station_layer = L
+            self.station_xi = (xs_station - xl[L]) / (xl[L + 1] - xl[L])
         if stimulus is not None:
             self._field = jax.jit(self._field_at)
             self._field_rate = jax.jit(
@@ -432,7 +451,14 @@ class DynamicModel:
         xq = jnp.asarray(self.xq) + jnp.einsum("qa,eai->eqi", jnp.asarray(self.N), Ue)
         c, d = self.sections(xq)
         st = self.station.ravel()
-        e = self.stimulus(xq.reshape(-1, 3), c[st], d[st], jnp.asarray(self.s_frac.ravel()), t)
+        surface = None
+        if self.surface_depth:
+            x = (jnp.asarray(self.mesh.p.T) + u.reshape(-1, 3)).reshape(
+                self.n_layers, self.n_section_nodes, 3)[:, self.rim]
+            L, xi = self.station_layer, jnp.asarray(self.station_xi)[:, None, None]
+            surface = ((1.0 - xi) * x[L] + xi * x[L + 1])[st]
+        e = self.stimulus(xq.reshape(-1, 3), c[st], d[st], jnp.asarray(self.s_frac.ravel()), t,
+                          surface=surface)
         return e.reshape(self.ne, self.nq)
 
     def centreline(self, u) -> np.ndarray:

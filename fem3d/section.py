@@ -23,7 +23,8 @@ Steady rolling in the body frame: the material turns at omega about the axis, so
 lab-steady light direction and curvature turn at -omega: g(t) = R(-omega t) g_0,
 kappa(t) = R(-omega t) kappa_0.  The eigenstrain is the Eulerian field of
 rodmodel.stimulus.disk_depth at the current quadrature points (depth through the
-reference-radius disk about the current centroid, as fem3d.dynamics measures it).
+reference-radius disk about the current centroid, or to the current boundary polygon
+with ``surface_depth``, as fem3d.dynamics measures it).
 Run from the unstrained section until the couples, turned back to the lab, are
 steady.  Units SI.
 """
@@ -40,7 +41,7 @@ from scipy.sparse.linalg import splu
 from fem3d import kernels as kn
 from fem3d.dynamics import _assembler, _viscous_stresses
 from fem3d.mesh import MeshResolution, cylinder_mesh
-from rodmodel.stimulus import disk_depth
+from rodmodel.stimulus import disk_depth, polygon_depth
 
 
 @dataclass(frozen=True)
@@ -71,8 +72,9 @@ class Slice:
     volumetric rate."""
 
     def __init__(self, radius: float, thickness: float, n_around: int, n_radial: int,
-                 mat: kn.Material, viscous_bbar: bool = False):
+                 mat: kn.Material, viscous_bbar: bool = False, surface_depth: bool = False):
         self.radius, self.h, self.mat, self.bbar = radius, thickness, mat, viscous_bbar
+        self.surface_depth = surface_depth
         self.mesh = cylinder_mesh(thickness, radius, MeshResolution(n_around, n_radial, 1))
         geo = kn.element_geometry(self.mesh)
         self.geometry_np = geo
@@ -89,7 +91,10 @@ class Slice:
         P = self.mesh.p
         self.Y, self.Z = P[1, :self.ns], P[2, :self.ns]
         self.Xx = P[0]  # -h/2 or +h/2
-        centre = int(np.argmin(np.hypot(self.Y, self.Z)))
+        r = np.hypot(self.Y, self.Z)
+        rim = np.where(r > r.max() * (1.0 - 1e-6))[0]
+        self.rim = rim[np.argsort(np.arctan2(self.Z[rim], self.Y[rim]))]  # lateral nodes
+        centre = int(np.argmin(r))
         # reduced unknowns: (u_y, u_z) of each section node, then lambda_0
         self.n_red = 2 * self.ns + 1
         self.fixed = np.array([2 * centre, 2 * centre + 1])
@@ -138,15 +143,24 @@ class Slice:
         return np.einsum("qa,eai->eqi", self.N, x)
 
     def eigenstrain(self, u, load: SectionLoad, t: float):
-        """Eulerian eigenstrain (ne, nq) at the current quadrature points at time t."""
+        """Eulerian eigenstrain (ne, nq) at the current quadrature points at time t, the
+        depth through the reference-radius disk about the current centroid or, with
+        ``surface_depth``, to the section's current boundary polygon (as
+        fem3d.dynamics measures it)."""
         xq = self.quadrature_positions(u)
         c = np.sum(self.wdet[..., None] * xq, axis=(0, 1)) / np.sum(self.wdet)
-        q = xq - c
-        q[..., 0] = 0.0  # in the section plane (axis x)
+        q = (xq - c).reshape(-1, 3)
+        q[:, 0] = 0.0  # in the section plane (axis x)
         g = _turn(load.light, -load.omega * t)
-        g3 = np.array([0.0, g[0], g[1]])
-        xi = disk_depth(q, g3, load.obliquity, self.radius)
-        return load.amplitude * np.exp(-xi / load.depth)
+        g3 = np.broadcast_to(np.array([0.0, g[0], g[1]]), q.shape)
+        ob = np.full(q.shape[0], load.obliquity)
+        if self.surface_depth:
+            rim = (self.mesh.p.T[:self.ns] + u.reshape(-1, 3)[:self.ns])[self.rim] - c
+            rim[:, 0] = 0.0
+            xi = polygon_depth(q, g3, ob, np.broadcast_to(rim, (q.shape[0],) + rim.shape))
+        else:
+            xi = disk_depth(q, g3, ob, self.radius)
+        return (load.amplitude * np.exp(-xi / load.depth)).reshape(xq.shape[:2])
 
     # ------------------------------------------------------------ stepping
     def _system(self, u, modes, eps, qn, c, w):
@@ -220,6 +234,37 @@ class Slice:
         res = {k: np.asarray(v) for k, v in out.items()}
         res["eps"] = eps
         return res
+
+    def free_curvature(self, amplitude: float, light=(0.0, 1.0), obliquity: float = 1.0,
+                       depth: float = None, guess=None, tol: float = 1e-7):
+        """The section's load-free curvature under a steady light (no spin, no rate):
+        kappa* (2,) (Darboux, 1/m) where its elastic couple vanishes, and the tangent
+        bending stiffness d m / d kappa there (2, 2) (N m^2), by Newton with difference
+        derivatives.  depth: d_k (m), default the radius; guess: the start (default the
+        linear law's kappa*)."""
+        from rodmodel.stimulus import section_factors
+
+        d = self.radius if depth is None else depth
+        load = SectionLoad((0.0, 0.0), 1e-9, tuple(light), obliquity, amplitude, d)
+
+        def couple(k):
+            ld = SectionLoad(tuple(k), load.omega, load.light, obliquity, amplitude, d)
+            return self.roll(ld, steps_per_turn=1, turns=1.0)["elastic"][-1]
+
+        if guess is None:
+            centre = -(amplitude * section_factors(d * obliquity / self.radius)[1][0]
+                       / self.radius) * np.asarray(light, float)
+            guess = np.array([-centre[1], centre[0]])
+        k = np.asarray(guess, float)
+        scale = self.mat.mu * math.pi * self.radius**4 * max(np.linalg.norm(k), 1.0)
+        for _ in range(8):
+            m = couple(k)
+            h = 1e-4 * max(np.linalg.norm(k), 1.0)
+            J = np.stack([(couple(k + h * e) - m) / h for e in np.eye(2)], axis=1)
+            k = k - np.linalg.solve(J, m)
+            if np.linalg.norm(m) < tol * scale:
+                return k, J
+        raise RuntimeError("section slice: the free curvature did not converge")
 
     def couples(self, u, modes, eps, q, qd):
         """Bending couples (m_1, m_2) (N m) of the slice's stresses about its centroid:

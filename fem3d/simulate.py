@@ -23,7 +23,7 @@ Numerical settings (``scene.fem3d``, defaults): ``rho_inf`` (0.8), ``rtol``
 ``contact_damping`` (1.0 = critical), ``contact_points`` (8 around per facet),
 ``step_tolerance`` (local displacement error per step, 1e-3 R),
 ``max_time_step`` (output interval), ``max_travel`` (a cap, 0.5 R per step),
-``eigenstrain_tangent`` (False), ``viscous_bbar`` (False),
+``eigenstrain_tangent`` (False), ``viscous_bbar`` (False), ``surface_depth`` (False),
 ``checkpoint_every`` (10 outputs), ``write_fields`` (True), ``field_every`` (1).
 """
 from __future__ import annotations
@@ -207,14 +207,15 @@ def build_model(scene: Scene, mesh=None):
 
         src = source_arrays(scene)
 
-        def stim(points, centres, axes, s_frac, t):
-            return point_eigenstrain(points, centres, axes, s_frac, t, src, R, jnp)
+        def stim(points, centres, axes, s_frac, t, surface=None):
+            return point_eigenstrain(points, centres, axes, s_frac, t, src, R, jnp, surface)
 
     model = DynamicModel(lab, mat, rod.density, gravity, R, law=law, stimulus=stim,
                          response_time=rod.response_time, pushes=pushes,
                          n_circ=int(st["contact_points"]),
                          eigenstrain_tangent=bool(st["eigenstrain_tangent"]),
-                         viscous_bbar=bool(st["viscous_bbar"]))
+                         viscous_bbar=bool(st["viscous_bbar"]),
+                         surface_depth=bool(st["surface_depth"]))
     model.reference_mesh = ref
     return model, st
 

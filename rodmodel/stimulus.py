@@ -124,6 +124,35 @@ def disk_depth(q, g, obliquity, radius, xp=np):
     return chord / xp.maximum(obliquity, 1e-12)
 
 
+def polygon_depth(q, g, obliquity, vertices, xp=np):
+    """Depth xi (m) of section-plane offsets q below a polygonal section's surface along
+    the source ray: the distance to where the ray leaves the polygon, over |u_perp|.
+
+    q: (n, 3) offsets from the section centre, in the section plane (m); g: (n, 3) unit
+    in-plane direction toward the source; obliquity: (n,); vertices: (n, m, 3) the
+    polygon each point's ray leaves (offsets in the same plane, in order around it).
+    The 3D model's section surface where the section swells (fem3d.surface_depth):
+    disk_depth's disk of the reference radius is then not the body's surface.
+    Points outside get depth 0."""
+    a = vertices
+    b = xp.roll(vertices, -1, axis=-2)
+    # q + t g = a + s e (edge e = b - a): crossed with e, t (g x e) = w x e; crossed
+    # with g, s (g x e) = w x g, w = a - q
+    e = b - a
+    w = a - q[:, None, :]
+    n = xp.cross(g[:, None, :], e)  # normal to the plane, |g x e| = |e| sin(angle)
+    nn = xp.sum(n * n, axis=-1)
+    ok_edge = nn > 1e-30 * xp.sum(e * e, axis=-1) + 1e-300
+    den = xp.where(ok_edge, nn, 1.0)
+    t = xp.sum(xp.cross(w, e) * n, axis=-1) / den
+    s = xp.sum(xp.cross(w, g[:, None, :]) * n, axis=-1) / den
+    hit = ok_edge & (s >= 0.0) & (s <= 1.0) & (t >= 0.0)
+    big = 1e300
+    t_exit = xp.min(xp.where(hit, t, big), axis=-1)
+    t_exit = xp.where(t_exit < big, t_exit, 0.0)
+    return t_exit / xp.maximum(obliquity, 1e-12)
+
+
 # --------------------------------------------------------------------------- sources as arrays
 @dataclass(frozen=True)
 class SourceArrays:
@@ -184,16 +213,22 @@ def mask_fraction(s_lo, s_hi, mask, xp=np):
 
 
 def point_eigenstrain(points, centres, axes, s_frac, t, src: SourceArrays, radius,
-                      xp=np):
+                      xp=np, surface=None):
     """Scalar eigenstrain eps*(x) at points of the current configuration (3D model).
 
     points, centres: (n, 3) current positions and the current centre of the cross-
     section each point belongs to; axes: (n, 3) unit current rod axis there;
-    s_frac: (n,) arc-length fraction (material) of the section; t: time (s).
+    s_frac: (n,) arc-length fraction (material) of the section; t: time (s);
+    surface: None (depth through the disk of the reference radius about the centre,
+    :func:`disk_depth`) or (n, m, 3) the current positions of the boundary polygon of
+    each point's section (:func:`polygon_depth`: to the body's current surface).
     Returns (n,) eps* = sum_k eps_k(t) mask_k exp(-xi_k / d_k).
     """
     off = points - centres
     q = off - xp.sum(off * axes, axis=-1, keepdims=True) * axes
+    if surface is not None:
+        voff = surface - centres[:, None, :]
+        verts = voff - xp.sum(voff * axes[:, None, :], axis=-1, keepdims=True) * axes[:, None, :]
     amp = src.amplitude * schedule_factor(src, t, xp)
     masks = mask_fraction(s_frac, s_frac, src.mask, xp)  # (K, n)
     total = xp.zeros(points.shape[0])
@@ -202,7 +237,8 @@ def point_eigenstrain(points, centres, axes, s_frac, t, src: SourceArrays, radiu
         u_perp = u[None, :] - xp.sum(axes * u[None, :], axis=-1, keepdims=True) * axes
         ob = xp.sqrt(xp.sum(u_perp**2, axis=-1))
         g = u_perp / xp.maximum(ob, 1e-12)[:, None]
-        xi = disk_depth(q, g, ob, radius, xp)
+        xi = disk_depth(q, g, ob, radius, xp) if surface is None else \
+            polygon_depth(q, g, ob, verts, xp)
         total = total + amp[k] * masks[k] * xp.exp(-xi / src.depth[k])
     return total
 

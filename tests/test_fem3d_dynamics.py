@@ -157,17 +157,21 @@ def test_free_rod_creeps_into_its_bend_with_the_kelvin_voigt_time():
                                         rel=0.03)
 
 
-def test_eigenstrain_coupling_matches_finite_differences():
+@pytest.mark.parametrize("surface", [False, True])
+def test_eigenstrain_coupling_matches_finite_differences(surface):
     """The Newton step's eigenstrain term (d f / d eps)(d eps / d u) du, a JAX
     forward-mode product, against central differences of the condensed internal
     force when only the eigenstrain follows u + h du (light from 60 deg, a
-    rolled and bent state, so every part of the depth profile moves)."""
+    rolled and bent state, so every part of the depth profile moves); with the depth
+    through the reference disk and to the sections' current surface
+    (fem3d.surface_depth), whose field a rigid shift of the rod leaves as it is."""
     from rodmodel import load_scene
     from rodmodel.scene import with_updates
     from fem3d.simulate import build_model
 
     scene = with_updates(load_scene("light-angle"), {"rod.length": "3 mm",
-                                                     "fem3d.eigenstrain_tangent": True})
+                                                     "fem3d.eigenstrain_tangent": True,
+                                                     "fem3d.surface_depth": surface})
     model, _ = build_model(scene, MeshResolution(8, 1, 6))
     rng = np.random.default_rng(5)
     X = model.mesh.p.T
@@ -191,6 +195,8 @@ def test_eigenstrain_coupling_matches_finite_differences():
     jvp = model.eigenstrain_coupling(u, t, Ec, du)
     assert np.linalg.norm(fd) > 0
     assert np.linalg.norm(jvp - fd) < 1e-5 * np.linalg.norm(fd)
+    shift = np.tile([2e-4, -1e-4, 3e-4], model.ndof // 3)
+    assert np.allclose(model.eigenstrain_field(u + shift, t), eps, rtol=0, atol=1e-12)
 
 
 def test_power_budget_closes_in_3d():

@@ -102,3 +102,35 @@ def test_a_section_mesh_that_cannot_work_is_refused_by_name():
         parse_section_mesh("48-6")
     with pytest.raises(ValueError, match="n_around"):
         parse_section_mesh("20x3")
+
+
+def test_the_section_curls_as_the_finite_law_once_the_depth_is_to_its_surface():
+    """The lit section's load-free curvature (alpha_t0 = -0.19, light across the axis):
+    with the depth measured to the section's current, swollen surface
+    (fem3d.surface_depth) the 3D law's section curls as the rod model's finite section
+    law (rodmodel.stimulus.finite_section: measured +1.0% on 24x3, +0.75% on 48x6);
+    through the reference-radius disk about the current centre (the default, the stored
+    runs) the lit side's swollen material sits nearer the light than it is and the
+    section curls 6.5% tighter (the 3D rod's 7-8% over the finite law, README)."""
+    import jax.numpy as jnp
+
+    from rodmodel import rod
+    from rodmodel.scene import load_scene, with_updates
+    from rodmodel.stimulus import source_arrays
+
+    sc = with_updates(load_scene("light-angle"), {"rod_model.section_law": "finite"})
+    p = rod.make_params(sc)
+    # light along d2, across the axis d3: the frame whose d2 is the source direction
+    u = np.asarray(source_arrays(sc).direction[0])
+    d2 = u / np.linalg.norm(u)
+    d3 = np.cross(d2, [0.0, 0.0, 1.0])
+    d3 /= np.linalg.norm(d3)
+    frame = jnp.asarray(np.broadcast_to(np.stack([np.cross(d2, d3), d2, d3], axis=1),
+                                        (p.n, 3, 3)).copy())
+    finite = np.linalg.norm(np.asarray(rod.section_law(1.0, frame, p)[1])[0])
+    mat = kn.material(E, NU, 0.5, BETA)
+    h = 3 * 2 * math.pi * R / 24
+    surface, _ = Slice(R, h, 24, 3, mat, surface_depth=True).free_curvature(-0.19)
+    disk, _ = Slice(R, h, 24, 3, mat).free_curvature(-0.19)
+    assert abs(np.linalg.norm(surface) / finite - 1.0) < 0.015
+    assert np.linalg.norm(disk) / finite - 1.0 > 0.05

@@ -176,3 +176,28 @@ def test_finite_section_with_the_ray_along_the_axis_is_the_unlit_disk():
     assert axial[0] == pytest.approx(math.pi * R**2, rel=1e-12)
     np.testing.assert_allclose(bending[0], math.pi * R**4 / 4 * np.eye(2), rtol=1e-12,
                                atol=1e-12 * R**4)
+
+
+def test_polygon_depth_of_a_fine_regular_polygon_is_the_disk_depth():
+    """The depth to a polygonal section surface (the 3D model's, fem3d.surface_depth)
+    on a 2048-gon inscribed in the disk: the disk's chord depth to within the polygon's
+    sagitta over the obliquity, for random points, rays and obliquities; and a
+    translated polygon and point give the same depth."""
+    from rodmodel.stimulus import disk_depth, polygon_depth
+
+    R, m = 0.3e-3, 2048
+    th = np.linspace(0.0, 2.0 * np.pi, m, endpoint=False)
+    V = np.stack([R * np.cos(th), R * np.sin(th), 0.0 * th], axis=-1)
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-0.7, 0.7, (300, 3)) * R
+    q[:, 2] = 0.0
+    a = rng.uniform(0.0, 2.0 * np.pi, 300)
+    g = np.stack([np.cos(a), np.sin(a), 0.0 * a], axis=-1)
+    ob = rng.uniform(0.3, 1.0, 300)
+    d_poly = polygon_depth(q, g, ob, np.broadcast_to(V, (300, m, 3)))
+    sagitta = R * (1.0 - math.cos(math.pi / m))
+    assert np.all(np.abs(d_poly - disk_depth(q, g, ob, R)) <= 2.0 * sagitta / ob)
+    assert np.all(d_poly > 0.0)
+    shift = np.array([1e-3, -2e-3, 0.0])
+    assert np.allclose(polygon_depth(q + shift, g, ob, np.broadcast_to(V + shift, (300, m, 3))),
+                       d_poly, rtol=1e-9, atol=1e-15)

@@ -357,7 +357,7 @@ def section_alone(scene: Scene, state, resolutions=("24x3", "48x6"), s: float = 
     slices = {}
     for spec, (na, nr) in meshes.items():
         sl = Slice(r.radius, 3.0 * 2.0 * math.pi * r.radius / na, na, nr, mat,
-                   bool(sc.fem3d.viscous_bbar))
+                   bool(sc.fem3d.viscous_bbar), bool(sc.fem3d.surface_depth))
         out = sl.roll(load, steps_per_turn=steps_per_turn, turns=turns)
         k = max(1, steps_per_turn // 4)
         slices[spec] = {key: out[key][-k:].mean(axis=0).tolist()
