@@ -103,10 +103,8 @@ class Slice:
         # volume-weighted rotation mode (-Z, Y): its reaction is the in-plane force
         # density of a twisting moment that varies along the rod (m_3' + (kappa x m)_3
         # = 0 in the rod's moment balance), not a point load at one node
-        Xq, _ = kn.get_quadrature(kn.RefHex, 2)
-        Nq, _ = kn._shape(Xq.T)
         vol = np.zeros(self.mesh.p.shape[1])
-        np.add.at(vol, self.mesh.t.T, np.einsum("qa,eq->ea", Nq, geo.wdet))
+        np.add.at(vol, self.mesh.t.T, np.einsum("qa,eq->ea", self.N, geo.wdet))
         w = vol[:self.ns] + vol[self.ns:]
         self.rotation = np.zeros(self.n_red)
         self.rotation[0:2 * self.ns:2] = -w * self.Z
@@ -245,10 +243,11 @@ class Slice:
         from rodmodel.stimulus import section_factors
 
         d = self.radius if depth is None else depth
-        load = SectionLoad((0.0, 0.0), 1e-9, tuple(light), obliquity, amplitude, d)
 
         def couple(k):
-            ld = SectionLoad(tuple(k), load.omega, load.light, obliquity, amplitude, d)
+            # one quasi-static step: a spin so slow that the Kelvin-Voigt rate vanishes,
+            # and one whole turn, so the light and the curvature end where they began
+            ld = SectionLoad(tuple(k), 1e-9, tuple(light), obliquity, amplitude, d)
             return self.roll(ld, steps_per_turn=1, turns=1.0)["elastic"][-1]
 
         if guess is None:
