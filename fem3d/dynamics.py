@@ -62,6 +62,7 @@ import scipy.sparse.linalg as spla
 
 from . import kernels as kn
 from .contact import ContactLaw, ContactState, ContactSurface
+from .mesh import section_rim
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -406,10 +407,7 @@ class DynamicModel:
             # each Gauss station's boundary polygon: the lateral nodes of its two node
             # layers (in order around), interpolated to the station's place along x
             P = mesh.p.T.reshape(self.n_layers, ns, 3)
-            off = P[0] - P[0].mean(axis=0)
-            r = np.hypot(off[:, 1], off[:, 2])
-            rim = np.where(r > r.max() * (1.0 - 1e-6))[0]
-            self.rim = rim[np.argsort(np.arctan2(off[rim, 2], off[rim, 1]))]
+            self.rim = section_rim(P[0])
             xl = P[:, 0, 0]
             xs_station = np.bincount(self.station.ravel(), weights=(self.geometry_np.wdet * xq[
                 ..., 0]).ravel(), minlength=self.n_stations) / self.station_w

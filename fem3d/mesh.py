@@ -297,6 +297,16 @@ def lateral_facets(mesh: skfem.MeshHex) -> np.ndarray:
     return mesh.boundaries["lateral"]
 
 
+def section_rim(points: np.ndarray) -> np.ndarray:
+    """Indices of a section's lateral (outermost) nodes in order around the axis x,
+    from their positions (n, 3) (the first node layer of a cylinder_mesh, or any layer
+    in the reference configuration): the section's boundary polygon."""
+    off = points - points.mean(axis=0)
+    r = np.hypot(off[:, 1], off[:, 2])
+    rim = np.where(r > r.max() * (1.0 - 1e-6))[0]
+    return rim[np.argsort(np.arctan2(off[rim, 2], off[rim, 1]))]
+
+
 def reference_normals(mesh: skfem.MeshHex, facets=None) -> np.ndarray:
     """Outward unit normals (3, n_facets) of the lateral facets in the reference
     configuration: the radial direction (0, y, z) / r at the facet centroid

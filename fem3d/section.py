@@ -22,7 +22,7 @@ rolling); the Kelvin-Voigt rate is BDF2 in time (second order).
 Steady rolling in the body frame: the material turns at omega about the axis, so the
 lab-steady light direction and curvature turn at -omega: g(t) = R(-omega t) g_0,
 kappa(t) = R(-omega t) kappa_0.  The eigenstrain is the Eulerian field of
-rodmodel.stimulus.disk_depth at the current quadrature points (depth through the
+rodmodel.stimulus.point_eigenstrain at the current quadrature points (depth through the
 reference-radius disk about the current centroid, or to the current boundary polygon
 with ``surface_depth``, as fem3d.dynamics measures it).
 Run from the unstrained section until the couples, turned back to the lab, are
@@ -40,8 +40,8 @@ from scipy.sparse.linalg import splu
 
 from fem3d import kernels as kn
 from fem3d.dynamics import _assembler, _viscous_stresses
-from fem3d.mesh import MeshResolution, cylinder_mesh
-from rodmodel.stimulus import disk_depth, polygon_depth
+from fem3d.mesh import MeshResolution, cylinder_mesh, section_rim
+from rodmodel.stimulus import point_eigenstrain, steady_source
 
 
 @dataclass(frozen=True)
@@ -91,10 +91,8 @@ class Slice:
         P = self.mesh.p
         self.Y, self.Z = P[1, :self.ns], P[2, :self.ns]
         self.Xx = P[0]  # -h/2 or +h/2
-        r = np.hypot(self.Y, self.Z)
-        rim = np.where(r > r.max() * (1.0 - 1e-6))[0]
-        self.rim = rim[np.argsort(np.arctan2(self.Z[rim], self.Y[rim]))]  # lateral nodes
-        centre = int(np.argmin(r))
+        self.rim = section_rim(P.T[:self.ns])  # the lateral nodes, in order around
+        centre = int(np.argmin(np.hypot(self.Y, self.Z)))
         # reduced unknowns: (u_y, u_z) of each section node, then lambda_0
         self.n_red = 2 * self.ns + 1
         self.fixed = np.array([2 * centre, 2 * centre + 1])
@@ -146,19 +144,23 @@ class Slice:
         ``surface_depth``, to the section's current boundary polygon (as
         fem3d.dynamics measures it)."""
         xq = self.quadrature_positions(u)
+        points = xq.reshape(-1, 3)
+        n = points.shape[0]
         c = np.sum(self.wdet[..., None] * xq, axis=(0, 1)) / np.sum(self.wdet)
-        q = (xq - c).reshape(-1, 3)
-        q[:, 0] = 0.0  # in the section plane (axis x)
+        # the one source, turned into the body frame: in-plane direction g, the rest
+        # along the axis x
         g = _turn(load.light, -load.omega * t)
-        g3 = np.broadcast_to(np.array([0.0, g[0], g[1]]), q.shape)
-        ob = np.full(q.shape[0], load.obliquity)
+        ob = load.obliquity
+        src = steady_source([math.sqrt(max(1.0 - ob**2, 0.0)), ob * g[0], ob * g[1]],
+                            load.amplitude, load.depth)
+        surface = None
         if self.surface_depth:
-            rim = (self.mesh.p.T[:self.ns] + u.reshape(-1, 3)[:self.ns])[self.rim] - c
-            rim[:, 0] = 0.0
-            xi = polygon_depth(q, g3, ob, np.broadcast_to(rim, (q.shape[0],) + rim.shape))
-        else:
-            xi = disk_depth(q, g3, ob, self.radius)
-        return (load.amplitude * np.exp(-xi / load.depth)).reshape(xq.shape[:2])
+            rim = (self.mesh.p.T[:self.ns] + u.reshape(-1, 3)[:self.ns])[self.rim]
+            surface = np.broadcast_to(rim, (n,) + rim.shape)
+        eps = point_eigenstrain(points, np.broadcast_to(c, (n, 3)),
+                                np.broadcast_to([1.0, 0.0, 0.0], (n, 3)), np.full(n, 0.5), t,
+                                src, self.radius, np, surface)
+        return eps.reshape(xq.shape[:2])
 
     # ------------------------------------------------------------ stepping
     def _system(self, u, modes, eps, qn, c, w):

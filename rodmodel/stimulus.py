@@ -192,6 +192,15 @@ def source_arrays(scene: Scene) -> SourceArrays:
     )
 
 
+def steady_source(direction, amplitude: float, depth: float) -> SourceArrays:
+    """One source, steady and over the whole rod: unit lab direction (3,) toward it,
+    eps_k, d_k (m) (a section studied alone: fem3d.section, validation.section)."""
+    return SourceArrays(direction=np.asarray(direction, float).reshape(1, 3),
+                        amplitude=np.array([float(amplitude)]), depth=np.array([float(depth)]),
+                        mask=np.array([[0.0, 1.0]]), schedule_t=np.array([[0.0, 1.0]]),
+                        schedule_f=np.array([[1.0, 1.0]]))
+
+
 def schedule_factor(src: SourceArrays, t, xp=np):
     """(K,) schedule factors at time t: piecewise linear, constant beyond the ends."""
     return xp.stack([xp.interp(t, src.schedule_t[k], src.schedule_f[k])

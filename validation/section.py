@@ -51,12 +51,16 @@ from functools import lru_cache
 
 import numpy as np
 
-from rodmodel.stimulus import disk_depth
+from rodmodel.stimulus import point_eigenstrain, steady_source
 
 
 def lame(E: float, nu: float) -> tuple[float, float]:
-    """(lam, mu) (Pa) of Young's modulus E (Pa) and Poisson ratio nu."""
-    return E * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), E / (2.0 * (1.0 + nu))
+    """(lam, mu) (Pa) of Young's modulus E (Pa) and Poisson ratio nu (the 3D model's
+    fem3d.kernels.material)."""
+    from fem3d.kernels import material
+
+    m = material(E, nu)
+    return m.lam, m.mu
 
 
 def in_plane_load_factor(E: float, nu: float, nu_s: float) -> float:
@@ -128,11 +132,16 @@ def disk_points(nu: float, refine: int = 5):
 
 
 def unit_pattern(q1, q2, z: float):
-    """exp(-xi / d) on the unit disk lit along +q_2, z = d |u_perp| / R the
-    dimensionless penetration (xi from rodmodel.stimulus.disk_depth)."""
-    q = np.stack([q1, q2, np.zeros_like(q1)], axis=-1)
-    xi = disk_depth(q, np.array([0.0, 1.0, 0.0]), 1.0, 1.0)
-    return np.exp(-xi / z)
+    """exp(-xi / d) on the unit disk lit along +q_2 across the axis, z = d / R the
+    dimensionless penetration: rodmodel.stimulus.point_eigenstrain of a unit source
+    (section plane (y, z) = (q_1, q_2), axis x)."""
+    shape = np.shape(q1)
+    pts = np.stack([np.zeros(q1.size), np.ravel(q1), np.ravel(q2)], axis=-1)
+    n = pts.shape[0]
+    src = steady_source([0.0, 0.0, 1.0], 1.0, z)
+    eps = point_eigenstrain(pts, np.zeros((n, 3)), np.broadcast_to([1.0, 0.0, 0.0], (n, 3)),
+                            np.full(n, 0.5), 0.0, src, 1.0)
+    return eps.reshape(shape)
 
 
 def moment_factors(z, nu: float, nu_s: float, refine: int = 5):
