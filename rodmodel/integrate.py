@@ -348,6 +348,14 @@ def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: f
         # (beta S dsigma^2 of the interpolation noise inflated the recorded viscous
         # power by 12% on light-angle: 393 against 350 uW)
         ts = t0 + dt_out * jnp.arange(1, n_out + 1)
+        if n_jumps:
+            # a push or schedule point on an output time or on the chunk's start (0.15 s
+            # with 0.01 s outputs) lands an ulp or two away from that time as computed
+            # here; the controller then clips to both and takes a step of ~1e-16, which
+            # turned the state into NaN. Such a jump is that time itself.
+            grid = jnp.concatenate([jnp.reshape(t0, (1,)), ts])
+            near = jnp.abs(jump_ts[:, None] - grid[None, :]) <= 1e-9 * dt_out
+            jump_ts = jnp.where(near.any(axis=1), grid[jnp.argmax(near, axis=1)], jump_ts)
         pid = diffrax.PIDController(rtol=rtol, atol=atol, pcoeff=0.3, icoeff=0.4,
                                     factormax=3.0, dtmin=DT_MIN, force_dtmin=False)
         controller = diffrax.ClipStepSizeController(

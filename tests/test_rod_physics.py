@@ -10,7 +10,7 @@ import pytest
 from rodmodel import rod
 from rodmodel import rotations as rot
 from rodmodel.scene import (Damping, Ground, Rod, RodModelSettings, Run, Scene, Source,
-                            builtin_scene, with_updates)
+                            builtin_scene, scene_from_dict, scene_to_dict, with_updates)
 from rodmodel.simulation import simulate
 from rodmodel.stimulus import section_factors
 
@@ -102,6 +102,33 @@ def test_a_blow_up_stops_the_run_and_keeps_the_good_part(monkeypatch):
     assert 0.09 <= res.t[-1] <= 0.105
     assert np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.q))
     assert res.steps < 2000
+
+
+def test_a_push_on_the_output_times_is_the_push_just_off_them():
+    """A push that starts and ends on output times (0.17-0.18 s, 0.01 s outputs: the
+    floating-point sums put such a jump an ulp from the output or the chunk start as
+    the integrator computes them, which made steps of ~1e-16 and a NaN state until
+    2026-12-14) runs as the same push 1e-7 s later does: the same path to 1e-3 of the
+    distance rolled (measured 6e-5, the step sequences' own error at atol 1e-4; a push
+    moved by one output, 0.01 s, would be 1.7e-2 off)."""
+    from rodmodel.measures import mass_centre
+
+    base = with_updates(builtin_scene("light-angle"), {
+        "rod_model.n_elements": 4, "run.duration": "0.2 s", "run.stop_when_steady": False})
+    runs = []
+    for start, dv in ((0.17, 5e-3), (0.17 + 1e-7, 5e-3), (0.17 + 1e-7, 0.0)):
+        sd = scene_to_dict(base, units=False)
+        sd["push"] = [{"start": start, "duration": 0.01, "delta_v": [0.0, dv, 0.0]}]
+        runs.append(simulate(scene_from_dict(sd)))
+    on, off, unpushed = runs
+    assert on.status == off.status == "completed"
+    cm_on, cm_off, cm_0 = (mass_centre(r.x) for r in runs)
+    travel = np.abs(cm_off[-1, 1] - cm_off[0, 1])
+    assert np.abs(cm_on - cm_off).max() < 1e-3 * travel
+    # and the push is there: the pushed path leaves the unpushed one (a zero push, the
+    # same compiled structure) by far more than the two pushed paths differ
+    # (measured: 1.8e-5 m across against 1.9e-7)
+    assert np.abs(cm_on - cm_0)[:, 1].max() > 10 * np.abs(cm_on - cm_off).max()
 
 
 def test_frictionless_rod_keeps_its_mass_centre_while_it_bends():
