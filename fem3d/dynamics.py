@@ -350,7 +350,7 @@ class DynamicModel:
     def __init__(self, mesh, mat: kn.Material, rho: float, gravity, radius: float, *,
                  law: Optional[ContactLaw] = None, stimulus=None, response_time: float = 0.0,
                  pushes=(), n_circ: int = 8, eigenstrain_tangent: bool = False,
-                 viscous_bbar: bool = False, surface_depth: bool = False):
+                 viscous_bbar: bool = False, surface_depth: bool = True):
         self.mesh = mesh
         self.mat = mat
         self.rho = float(rho)

@@ -72,7 +72,7 @@ class Slice:
     volumetric rate."""
 
     def __init__(self, radius: float, thickness: float, n_around: int, n_radial: int,
-                 mat: kn.Material, viscous_bbar: bool = False, surface_depth: bool = False):
+                 mat: kn.Material, viscous_bbar: bool = False, surface_depth: bool = True):
         self.radius, self.h, self.mat, self.bbar = radius, thickness, mat, viscous_bbar
         self.surface_depth = surface_depth
         self.mesh = cylinder_mesh(thickness, radius, MeshResolution(n_around, n_radial, 1))

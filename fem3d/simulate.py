@@ -23,7 +23,7 @@ Numerical settings (``scene.fem3d``, defaults): ``rho_inf`` (0.8), ``rtol``
 ``contact_damping`` (1.0 = critical), ``contact_points`` (8 around per facet),
 ``step_tolerance`` (local displacement error per step, 1e-3 R),
 ``max_time_step`` (output interval), ``max_travel`` (a cap, 0.5 R per step),
-``eigenstrain_tangent`` (False), ``viscous_bbar`` (False), ``surface_depth`` (False),
+``eigenstrain_tangent`` (False), ``viscous_bbar`` (False), ``surface_depth`` (True),
 ``checkpoint_every`` (10 outputs), ``write_fields`` (True), ``field_every`` (1).
 """
 from __future__ import annotations
@@ -344,9 +344,24 @@ def export_state(source, path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     keys = _START_KEYS + _EXACT_KEYS + (("contact_tau",) if "contact_tau" in d else ())
-    np.savez_compressed(path, **{k: d[k].astype(np.float32) if k in ("a", "eps", "G")
-                                 else d[k] for k in keys})
+    out = {k: d[k].astype(np.float32) if k in ("a", "eps", "G") else d[k] for k in keys}
+    if "scene_json" in d:  # the 3D law the state is in balance with (stored_state checks it)
+        out["law"] = np.array(json.dumps(_law(json.loads(str(d["scene_json"])))))
+    np.savez_compressed(path, **out)
     return path
+
+
+#: the fem3d settings that change the 3D model's law (not only its numerics): a stored
+#: state's stresses are in balance with these
+LAW_FIELDS = ("viscous_bbar", "surface_depth")
+
+
+def _law(scene_dict: dict) -> dict:
+    """The 3D law (LAW_FIELDS) of a scene as written by scene_to_dict (a checkpoint's
+    scene_json). A setting its scene does not name predates it: off (both came in as
+    options; surface_depth is on by default since 2026-12-14)."""
+    given = scene_dict.get("fem3d", {})
+    return {k: bool(given.get(k, False)) for k in LAW_FIELDS}
 
 
 def stored_state(source, scene: Scene, model):
@@ -372,6 +387,17 @@ def stored_state(source, scene: Scene, model):
         atol=1e-9 * scene.rod.radius)
     if same and all(k in d for k in _EXACT_KEYS) and (
             model.contact is None or "contact_tau" in d):
+        if "law" in d:  # its own state is only in balance under the law it was run with
+            ran = json.loads(str(d["law"]))
+            want = {k: bool(getattr(scene.fem3d, k)) for k in LAW_FIELDS}
+            for k in LAW_FIELDS:
+                if k in ran and ran[k] != want[k]:
+                    raise SceneError(
+                        f"fem3d.{k}: {source} was run with fem3d.{k} = "
+                        f"{str(ran[k]).lower()}, the scene asks for {str(want[k]).lower()}; "
+                        f"its stresses are in balance only under its own law: set "
+                        f"fem3d.{k}={str(ran[k]).lower()} (--set) or give a state run "
+                        "with this one")
         d = {k: np.asarray(v, dtype=np.float64) for k, v in d.items()
              if np.issubdtype(np.asarray(v).dtype, np.number)}
         # an exported state leaves out what it can rebuild: the modes were solved at u,

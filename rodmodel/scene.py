@@ -235,11 +235,11 @@ class Fem3dSettings:
     viscous_bbar: bool = field(default=False, metadata=dict(
         doc="Kelvin-Voigt stress with the element's mean volumetric rate (B-bar, as F-bar "
             "for the elastic one); off: the stored reference runs are pointwise (README)"))
-    surface_depth: bool = field(default=False, metadata=dict(
+    surface_depth: bool = field(default=True, metadata=dict(
         doc="the eigenstrain's depth along the ray measured to the section's current "
             "surface (the polygon of its lateral nodes: DESIGN's definition, where the lit "
             "side swells); off: through the disk of the reference radius about the current "
-            "centre (the stored reference runs; 6.8% tighter free curl, README)"))
+            "centre (the 3D references before 2026-12-14; 6.8% tighter free curl, README)"))
     checkpoint_every: int = field(default=10, metadata=dict(doc="outputs between checkpoints"))
     write_fields: bool = field(default=True, metadata=dict(doc="write ParaView fields (VTU)"))
     field_every: int = field(default=1, metadata=dict(doc="outputs between field files"))

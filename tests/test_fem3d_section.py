@@ -13,8 +13,9 @@ from rodmodel.stimulus import section_factors
 from validation.section import couple_of_moment, viscous_split_couple
 
 R, E, NU, BETA = 0.29e-3, 1e7, 0.45, 0.0786
-# the stored medium state's middle section (validation/states/light-angle-medium.npz,
-# the rod model put into its kinematics): curvature, spin, light in the body frame
+# a rolling section's kinematics (the rod model put into the middle of the medium
+# light-angle state at 5.72 s, reference-disk depth): curvature, spin, light in the
+# body frame
 KAPPA = np.array([-201.59, 309.50])
 OMEGA = -9.2064
 LIGHT = (-0.11260, 0.99364)
@@ -80,8 +81,9 @@ def test_a_slice_lit_at_small_amplitude_splits_its_couples_as_linear_theory_says
 def test_the_stored_rolling_states_sections_are_the_law_s_section():
     """The stored medium state (pointwise law): its middle section, solved alone on the
     medium mesh's 24x3 section at the kinematics the rod model is put into there,
-    carries the couples the whole 3D rod's stresses carry (measured: elastic 0.3%,
-    viscous 2.1%, uniaxial 0.5%, their sum 0.8%); within 4%.  The B-bar run's sections
+    carries the couples the whole 3D rod's stresses carry (measured on the 6.72 s
+    state, surface depth: elastic 0.4%, viscous 2.2%, uniaxial 0.3%, their sum 1.1%; on
+    the 5.72 s state, reference-disk depth: 0.3%, 2.1%, 0.5%, 0.8%); within 4%.  The B-bar run's sections
     do not (18-51% off away from the middle, README), which is why B-bar is not the
     default."""
     from rodmodel.scene import load_scene
@@ -131,6 +133,6 @@ def test_the_section_curls_as_the_finite_law_once_the_depth_is_to_its_surface():
     mat = kn.material(E, NU, 0.5, BETA)
     h = 3 * 2 * math.pi * R / 24
     surface, _ = Slice(R, h, 24, 3, mat, surface_depth=True).free_curvature(-0.19)
-    disk, _ = Slice(R, h, 24, 3, mat).free_curvature(-0.19)
+    disk, _ = Slice(R, h, 24, 3, mat, surface_depth=False).free_curvature(-0.19)
     assert abs(np.linalg.norm(surface) / finite - 1.0) < 0.015
     assert np.linalg.norm(disk) / finite - 1.0 > 0.05

@@ -154,11 +154,12 @@ def test_start_from_a_run_on_another_mesh(tmp_path):
 
 def test_stored_medium_state_is_the_curled_rolling_rod():
     """validation/states/light-angle-medium.npz (the medium-mesh light-angle run at
-    5.72 s, README "fem3d") loads and carries onto another mesh as the curled,
-    rolling rod it was: spin -9.2081 rad/s and chord 7.0412 mm in its own record;
-    on its own mesh it is the run's state itself (its incompatible modes included):
-    its power budget closes, drive = viscous + ground, to 2% of the drive (measured
-    1.0%: the polygon bumps as it rolls, so the energy is not quite steady)."""
+    6.72 s, with the depth to the sections' surface, README "fem3d") loads and carries
+    onto another mesh as the curled, rolling rod it was: spin -9.6999 rad/s and chord
+    7.6941 mm in its own record; on its own mesh it is the run's state itself (its
+    incompatible modes included): its power budget closes, drive = viscous + ground,
+    to 2% of the drive (measured 1.8%: the polygon bumps as it rolls, so the energy is
+    not quite steady; the speed's 0.1 s windows vary by 0.7%)."""
     from pathlib import Path
 
     from fem3d.mesh import MeshResolution
@@ -169,13 +170,20 @@ def test_stored_medium_state_is_the_curled_rolling_rod():
     scene = load_scene("light-angle")
     model, _ = build_model(scene, MeshResolution(8, 1, 8))
     state, info = transfer_state(path, scene, model)
-    assert info["mesh"] == "24x3x58" and state.t == pytest.approx(5.72)
-    assert model.spin(state.u, state.v) == pytest.approx(-9.208, abs=0.02)
+    assert info["mesh"] == "24x3x58" and state.t == pytest.approx(6.72)
+    assert model.spin(state.u, state.v) == pytest.approx(-9.700, abs=0.02)
     c = model.centreline(state.u)
-    assert np.linalg.norm(c[-1] - c[0]) == pytest.approx(7.041e-3, rel=2e-3)
+    assert np.linalg.norm(c[-1] - c[0]) == pytest.approx(7.694e-3, rel=2e-3)
     assert not stored_state(path, scene, model)[1]  # another mesh: carried over
     own, _ = build_model(scene, info["mesh"])
     exact_state, exact = stored_state(path, scene, own)
     pw = own.power_budget(exact_state)
     assert exact and pw["stimulus"] - pw["viscous"] + pw["contact"] == pytest.approx(
         0.0, abs=2e-2 * pw["stimulus"])
+    # the state says the 3D law it is in balance with, and is not rebuilt under another
+    with np.load(path) as f:
+        assert json.loads(str(f["law"])) == {"viscous_bbar": False, "surface_depth": True}
+    disk = with_updates(scene, {"fem3d.surface_depth": False})
+    with pytest.raises(SceneError, match="fem3d.surface_depth"):
+        stored_state(path, disk, own)
+    assert not stored_state(path, disk, model)[1]  # carried onto another mesh: a start

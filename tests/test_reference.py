@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from rodmodel.scene import SceneError, builtin_scene, with_updates
-from validation.reference import DEFAULT_PATH, load_points, reference_for, same_physics
+from validation.reference import (DEFAULT_PATH, load_points, reference_for, same_3d_law,
+                                  same_physics)
 
 
 def test_every_stored_point_loads_with_its_provenance():
@@ -33,7 +34,7 @@ def test_reference_for_takes_the_finest_settled_run_of_a_point():
 
     scene = builtin_scene("light-angle")
     points = load_points()
-    same = [p for p in points if same_physics(p.scene, scene)]
+    same = [p for p in points if same_physics(p.scene, scene) and same_3d_law(p.scene, scene)]
     ref = reference_for(scene, points)
     assert ref is not None and ref.settled
     assert ref.hex == max(p.hex for p in same if p.settled)
@@ -43,6 +44,11 @@ def test_reference_for_takes_the_finest_settled_run_of_a_point():
     # ... unless no run of the point settled
     assert reference_for(scene, [finer]) is finer
     assert reference_for(with_updates(scene, {"light.angle": "45 deg"}), points) is None
+    # a run of the same physics under another 3D law is no reference for this one
+    disk = with_updates(scene, {"fem3d.surface_depth": False})
+    assert same_physics(disk, scene) and not same_3d_law(disk, scene)
+    assert reference_for(scene, [p for p in points if not p.scene.fem3d.surface_depth]) is None
+    assert not reference_for(disk, points).scene.fem3d.surface_depth
     # the value held against the rod model: the extrapolated mesh limit where stored,
     # else the run's own
     limit = 1.03 * ref.steady_velocity
@@ -91,19 +97,21 @@ def test_steady_shapes_of_the_stored_state_and_the_rod_model():
         h = np.array(shapes[name]["height"])
         assert np.allclose(h, h[::-1], atol=1e-3 * R), name
         assert R * 0.95 < h.min() < R * 1.1, name
-    assert shapes["3D"]["chord"] == pytest.approx(7.0412e-3, rel=1e-4)
-    assert shapes["3D"]["spin_rate"] == pytest.approx(-9.2081, rel=1e-3)
+    assert shapes["3D"]["chord"] == pytest.approx(7.6941e-3, rel=1e-4)
+    assert shapes["3D"]["spin_rate"] == pytest.approx(-9.6999, rel=1e-3)
 
     # where each dissipates (validation.compare.dissipation_profile): mirror-symmetric
     # profiles (the element and node bookkeeping), and the 3D state, which spins as
-    # fast, dissipates more than the rod model in every tenth of the length
+    # fast, dissipates more than the rod model in all (measured 437 against 336 uW;
+    # in every tenth but the middle fifth, where the rod is 27% more curved and
+    # dissipates 7% more)
     from validation.compare import dissipation_profile
 
     prof = dissipation_profile(scene, state, n_elements=16)
     for name in ("3D", "rod"):
         pw = np.array(prof[name]["power"])
         assert np.all(pw > 0) and np.allclose(pw, pw[::-1], rtol=1e-3), name
-    assert np.all(np.array(prof["3D"]["power"]) > np.array(prof["rod"]["power"]))
+    assert sum(prof["3D"]["power"]) > sum(prof["rod"]["power"])
     # the rod-like part (E D_00^2 + 4 mu (D_01^2 + D_02^2)) bounds the 3D density from
     # below at every point (E is lambda tr^2 + 2 mu D:D minimised over the lateral rates)
     rod_like, section = np.array(prof["3D"]["rod_like"]), np.array(prof["3D"]["section"])
@@ -113,13 +121,20 @@ def test_steady_shapes_of_the_stored_state_and_the_rod_model():
 def test_the_3d_sections_swell_as_the_rod_models_section_swelling_says():
     """In the stored 3D rolling state the middle half's sections stand higher over
     their lowest points than the radius R, by the section's mean transverse
-    eigenstretch: the arm is R (1 - nu_s <eps*>) with <eps*> the rod model's disk mean
-    for this light (rod_model.section_swelling), within 0.5%; the rigid disk R is 4.6%
-    short. An independent check of the swelling law on the 3D model's own field."""
+    eigenstretch: the arm is R (1 - nu_s <eps*>) with <eps*> the 3D field's own mean
+    over those sections within 1% (measured -0.67%: the lowest point is on the side
+    away from the light, which swells less than the mean), and with the rod model's
+    disk mean for this light (rod_model.section_swelling) within 1.5% (measured -0.89%:
+    the rod's mean, its depth through the rigid disk, is 5.2% larger than the 3D
+    field's, whose depth is to the swollen surface: 0.24% of R more); the rigid disk R
+    is 3.7% short. An independent check of the swelling law on the 3D model's own
+    field. (With fem3d's earlier depth through the reference disk, the 5.72 s state:
+    -0.29%, -0.24%, 4.4%.)"""
     from pathlib import Path
 
     import jax.numpy as jnp
 
+    from fem3d import kernels as kn
     from fem3d.mesh import cylinder_mesh
     from rodmodel import rod
     from rodmodel.scene import effective_depth
@@ -151,8 +166,15 @@ def test_the_3d_sections_swell_as_the_rod_models_section_swelling_says():
     m1 = float(section_factors(effective_depth(src, scene.rod) / R)[0][0])  # m(z = d/R)
     assert swollen == pytest.approx(R * (1 - scene.rod.stimulus_poisson_ratio
                                          * src.amplitude * m1), rel=1e-9)
-    assert arm == pytest.approx(swollen, rel=5e-3)
-    assert abs(arm / R - 1.0) > 0.04
+    # the 3D field's own mean over the same sections (reference volume weights)
+    geo = kn.element_geometry(mesh)
+    centres = (X[mesh.t.T].mean(axis=1)[:, 0] - X[:, 0].min()) / L
+    mid = (centres > 0.25) & (centres < 0.75)
+    w = np.asarray(geo.wdet)[mid]
+    own = float((w * state["eps"][mid]).sum() / w.sum())
+    assert arm == pytest.approx(R * (1 - scene.rod.stimulus_poisson_ratio * own), rel=1e-2)
+    assert arm == pytest.approx(swollen, rel=1.5e-2)
+    assert abs(arm / R - 1.0) > 0.03
 
 
 def test_the_rod_put_into_a_rigidly_moved_3d_rod_has_its_motion_and_no_strain():
@@ -203,10 +225,12 @@ def test_the_rod_models_finite_section_law_in_the_3d_rolling_state():
     """validation.compare.same_state on the stored medium state (its own modes): the
     rod model with the finite section law, put into the 3D rod's kinematics (58
     elements, one per layer), is driven as hard as the 3D rod (drive within 5%;
-    measured -3.0%) and its viscous bending moments equal the uniaxial part beta E D_00
-    of the 3D Kelvin-Voigt stress (rms within 6%; measured -3.5%): at the same fibre
-    rates both models' fibre law is the same. (The 3D rod's full viscous moment is
-    1.24x that part: the section's lateral rates, README Known discrepancies.)"""
+    measured +0.8% on the 6.72 s surface-depth state, -3.0% on the 5.72 s
+    reference-disk one) and its viscous bending moments equal the uniaxial part
+    beta E D_00 of the 3D Kelvin-Voigt stress (rms within 6%; measured -1.2%, before
+    -3.5%): at the same fibre rates both models' fibre law is the same. (The 3D rod's
+    full viscous moment is 1.21x that part, before 1.24x: the section's lateral rates,
+    README Known discrepancies.)"""
     from pathlib import Path
 
     from validation.compare import same_state

@@ -21,7 +21,8 @@ from rodmodel.scene import (Scene, SceneError, builtin_scene, flat_fields, scene
                             with_updates)
 from rodmodel.units import to_si
 
-__all__ = ["ReferencePoint", "load_points", "same_physics", "reference_for", "DEFAULT_PATH"]
+__all__ = ["ReferencePoint", "load_points", "same_physics", "same_3d_law", "reference_for",
+           "DEFAULT_PATH"]
 
 DEFAULT_PATH = Path(__file__).with_name("reference_3d.toml")
 _OPTIONAL = {"note", "extrapolated_velocity"}
@@ -125,9 +126,18 @@ def same_physics(a: Scene, b: Scene, rtol: float = 1e-9) -> bool:
     return True
 
 
+def same_3d_law(a: Scene, b: Scene) -> bool:
+    """Whether two scenes ask the 3D model for the same law (the fem3d settings of
+    fem3d.simulate.LAW_FIELDS: a run with the depth through the reference disk is not
+    a reference for one with the depth to the sections' surface)."""
+    from fem3d.simulate import LAW_FIELDS
+
+    return all(bool(getattr(a.fem3d, k)) == bool(getattr(b.fem3d, k)) for k in LAW_FIELDS)
+
+
 def reference_for(scene: Scene, points: list[ReferencePoint] | None = None):
-    """The stored 3D point of this scene's physics: the settled run on the finest
-    mesh, else (none settled) the finest run; None if there is none."""
+    """The stored 3D point of this scene's physics and 3D law: the settled run on the
+    finest mesh, else (none settled) the finest run; None if there is none."""
     points = load_points() if points is None else points
-    matches = [p for p in points if same_physics(p.scene, scene)]
+    matches = [p for p in points if same_physics(p.scene, scene) and same_3d_law(p.scene, scene)]
     return max(matches, key=lambda p: (p.settled, p.hex)) if matches else None
