@@ -83,9 +83,9 @@ def test_the_stored_rolling_states_sections_are_the_law_s_section():
     medium mesh's 24x3 section at the kinematics the rod model is put into there,
     carries the couples the whole 3D rod's stresses carry (measured on the 6.72 s
     state, surface depth: elastic 0.4%, viscous 2.2%, uniaxial 0.3%, their sum 1.1%; on
-    the 5.72 s state, reference-disk depth: 0.3%, 2.1%, 0.5%, 0.8%); within 4%.  The B-bar run's sections
-    do not (18-51% off away from the middle, README), which is why B-bar is not the
-    default."""
+    the 5.72 s state, reference-disk depth: 0.3%, 2.1%, 0.5%, 0.8%); within 4%.  The
+    B-bar run's sections do not (18-51% off away from the middle, README), which is
+    why B-bar is not the default."""
     from rodmodel.scene import load_scene
     from validation.compare import section_alone
 

@@ -120,7 +120,7 @@ def test_a_push_on_the_output_times_is_the_push_just_off_them():
         sd = scene_to_dict(base, units=False)
         sd["push"] = [{"start": start, "duration": 0.01, "delta_v": [0.0, dv, 0.0]}]
         runs.append(simulate(scene_from_dict(sd)))
-    on, off, unpushed = runs
+    on, off, _ = runs
     assert on.status == off.status == "completed"
     cm_on, cm_off, cm_0 = (mass_centre(r.x) for r in runs)
     travel = np.abs(cm_off[-1, 1] - cm_off[0, 1])
