@@ -49,8 +49,11 @@ def test_light_from_above_is_unstable_in_both_models():
     across it at 0.15 s: in both models the push grows (the symmetric lit state is
     unstable), so the rod model's self-start at 90 deg (the strict xfail in
     test_catalogue) is shared by the 3D reference, not an artefact of the rod
-    reduction. Measured: CM speed 0.86 -> 27.2 mm/s from 0.2 to 0.35 s (rod model),
-    0.50 -> 24.5 mm/s (fem3d coarse, ~6 min on the 2-core machine)."""
+    reduction. Measured (2026-12-14): CM speed 0.91 -> 27.4 mm/s from 0.2 to 0.35 s
+    (rod model; the push on the 0.15 s output had made its state NaN until the fix of
+    that day), 0.44 -> 23.3 mm/s (fem3d coarse with the depth to the sections'
+    surface, ~7 min on the 2-core machine beside another run; 0.50 -> 24.5 with the
+    reference-disk depth)."""
     import numpy as np
 
     from fem3d.simulate import simulate as simulate_fem
