@@ -44,8 +44,7 @@ from rodmodel.scene import Scene, SceneError, flat_fields, ground_frame, scene_t
 
 __all__ = ["Fem3dResult", "Fem3dError", "build_model", "simulate", "check_supported",
            "settings", "write_run", "lab_mesh", "transfer_state", "export_state",
-           "stored_state",
-           "checkpoint_mesh"]
+           "stored_state", "checkpoint_mesh", "law_of", "LAW_FIELDS"]
 
 _POWER_KEYS = ("stimulus", "viscous", "contact", "push")
 
@@ -346,7 +345,7 @@ def export_state(source, path) -> Path:
     keys = _START_KEYS + _EXACT_KEYS + (("contact_tau",) if "contact_tau" in d else ())
     out = {k: d[k].astype(np.float32) if k in ("a", "eps", "G") else d[k] for k in keys}
     if "scene_json" in d:  # the 3D law the state is in balance with (stored_state checks it)
-        out["law"] = np.array(json.dumps(_law(json.loads(str(d["scene_json"])))))
+        out["law"] = np.array(json.dumps(law_of(json.loads(str(d["scene_json"])))))
     np.savez_compressed(path, **out)
     return path
 
@@ -356,11 +355,13 @@ def export_state(source, path) -> Path:
 LAW_FIELDS = ("viscous_bbar", "surface_depth")
 
 
-def _law(scene_dict: dict) -> dict:
-    """The 3D law (LAW_FIELDS) of a scene as written by scene_to_dict (a checkpoint's
-    scene_json). A setting its scene does not name predates it: off (both came in as
-    options; surface_depth is on by default since 2026-12-14)."""
-    given = scene_dict.get("fem3d", {})
+def law_of(scene: Scene | dict) -> dict:
+    """The 3D law (LAW_FIELDS) a scene asks for, {field: bool}; a scene as written by
+    scene_to_dict (a checkpoint's scene_json) that does not name a setting predates it:
+    off (both came in as options; surface_depth is on by default since 2026-12-14)."""
+    if isinstance(scene, Scene):
+        return {k: bool(getattr(scene.fem3d, k)) for k in LAW_FIELDS}
+    given = scene.get("fem3d", {})
     return {k: bool(given.get(k, False)) for k in LAW_FIELDS}
 
 
@@ -388,8 +389,7 @@ def stored_state(source, scene: Scene, model):
     if same and all(k in d for k in _EXACT_KEYS) and (
             model.contact is None or "contact_tau" in d):
         if "law" in d:  # its own state is only in balance under the law it was run with
-            ran = json.loads(str(d["law"]))
-            want = {k: bool(getattr(scene.fem3d, k)) for k in LAW_FIELDS}
+            ran, want = json.loads(str(d["law"])), law_of(scene)
             for k in LAW_FIELDS:
                 if k in ran and ran[k] != want[k]:
                     raise SceneError(

@@ -127,12 +127,12 @@ def same_physics(a: Scene, b: Scene, rtol: float = 1e-9) -> bool:
 
 
 def same_3d_law(a: Scene, b: Scene) -> bool:
-    """Whether two scenes ask the 3D model for the same law (the fem3d settings of
-    fem3d.simulate.LAW_FIELDS: a run with the depth through the reference disk is not
-    a reference for one with the depth to the sections' surface)."""
-    from fem3d.simulate import LAW_FIELDS
+    """Whether two scenes ask the 3D model for the same law (fem3d.simulate.law_of: a
+    run with the depth through the reference disk is not a reference for one with the
+    depth to the sections' surface)."""
+    from fem3d.simulate import law_of
 
-    return all(bool(getattr(a.fem3d, k)) == bool(getattr(b.fem3d, k)) for k in LAW_FIELDS)
+    return law_of(a) == law_of(b)
 
 
 def reference_for(scene: Scene, points: list[ReferencePoint] | None = None):
