@@ -105,10 +105,39 @@ def cmd_steady(args) -> int:
     from .steady import solve_steady
 
     scene = _scene(args)
+    viscosity = None
+    if args.section_viscosity:
+        from validation.compare import parse_section_mesh
+        from validation.section import slice_viscosity
+
+        try:
+            parse_section_mesh(args.section_viscosity)
+        except ValueError as exc:
+            raise SceneError(f"--section-viscosity: {exc}") from None
+
+        def report(h):
+            if not args.quiet:
+                print(f"  bending_viscosity {h['factor']:.4f}: {h['velocity'] * 1e3:.4g} mm/s, "
+                      f"the 3D section's viscous / uniaxial couple {h['ratio']:.4f}", flush=True)
+
+        print(f"{scene.name}: the 3D section's viscous couple (slice {args.section_viscosity}, "
+              "finite section law), to a fixed point ...", flush=True)
+        try:
+            viscosity = slice_viscosity(scene, args.section_viscosity, progress=report)
+        except ValueError as exc:
+            raise SceneError(str(exc)) from None
+        except RuntimeError as exc:  # no steady rolling, or no fixed point
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        scene = with_updates(scene, {"rod_model.section_law": "finite",
+                                     "rod_model.bending_viscosity": viscosity["factor"]})
     sol = solve_steady(scene)
     out = Path(args.out or Path("runs") / f"{scene.name}-steady")
     out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(sol.summary(), indent=2, default=float))
+    summary = sol.summary()
+    if viscosity:
+        summary["section_viscosity"] = {k: viscosity[k] for k in ("factor", "iterations", "mesh")}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     m = sol.measures
     print(f"{scene.name}: steady state {sol.status} ({sol.iterations} Newton iterations, "
           f"residual {sol.residual:.1e}, {sol.run_time:.2f} s)")
@@ -123,6 +152,9 @@ def cmd_steady(args) -> int:
         if math.isfinite(sol.odd_growth_rate):
             print(f"  mirror-odd modes {sol.odd_growth_rate:.3g} /s (a symmetric run excites "
                   "them only by round-off)")
+    if viscosity:
+        print(f"  with the finite section law and bending_viscosity {viscosity['factor']:.4f} "
+              f"(the 3D section's, slice {viscosity['mesh']})")
     print(f"written {out}/summary.json")
     return 0 if sol.status in ("stable", "drifting") else 1
 
@@ -161,8 +193,9 @@ def cmd_validate(args) -> int:
     from validation.report import validate
 
     out = Path(args.out or "runs/validate")
+    section = None if args.section_mesh in ("none", "") else args.section_mesh
     path = validate(args.names or None, quick=args.quick, fem_mesh=args.fem_mesh, out=out,
-                    progress=not args.quiet)
+                    progress=not args.quiet, section_mesh=section)
     print(f"written {path} (and report.json, one PNG per figure)")
     return 0
 
@@ -178,14 +211,12 @@ def cmd_fem(args) -> int:
 
 def _enable_compilation_cache() -> None:
     """Keep compiled solvers between runs (the first run of a scene structure compiles
-    for tens of seconds). Off with STIMROLL_NO_CACHE=1."""
+    for tens of seconds; rodmodel.jitcache). Off with STIMROLL_NO_CACHE=1."""
     if os.environ.get("STIMROLL_NO_CACHE"):
         return
-    import jax
+    from . import jitcache
 
-    cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "stimroll" / "jax"
-    jax.config.update("jax_compilation_cache_dir", str(cache))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    jitcache.enable()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -204,6 +235,9 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--fem-mesh", help="also run fem3d on every point with this mesh preset "
                      "(coarse/medium/fine; hours per point)")
     val.add_argument("--quick", action="store_true", help="reduced settings (shapes only)")
+    val.add_argument("--section-mesh", default="24x3", help="slice of the 3D section for the "
+                     "'rod + 3D section' column, AROUNDxRINGS (default 24x3, the medium "
+                     "mesh's section; ~2-3 min per point with a 3D value); 'none' leaves it out")
     val.add_argument("--out", help="output folder (default runs/validate)")
     val.add_argument("--quiet", action="store_true", help="no progress bar")
     val.set_defaults(fn=cmd_validate)
@@ -234,6 +268,12 @@ def build_parser() -> argparse.ArgumentParser:
                            help="--method simulate: scenes per jax.vmap batch (default 1: "
                                 "the fastest on the 2-core development machine, see "
                                 "validation/maps.py)")
+        if name == "steady":
+            p.add_argument("--section-viscosity", metavar="AROUNDxRINGS",
+                           help="first take rod_model.bending_viscosity from the 3D "
+                                "section (a slice of this mesh, e.g. 24x3) at the rod's own "
+                                "steady rolling, with the finite section law "
+                                "(validation.section.slice_viscosity; minutes)")
         if name in ("fem", "compare"):
             p.add_argument("--mesh", help="mesh preset (coarse, medium, fine) or "
                            "AROUNDxRINGSxLAYERS, e.g. 16x1x14")

@@ -11,7 +11,10 @@ the rate of the total strain:
 
     n = S (sigma - sigma*) + beta S dsigma/dt,   m = B (kappa - kappa*) + beta B dkappa/dt
 
-S = diag(k G A, k G A, E A), B = diag(E I, E I, G J). With
+S = diag(k G A, k G A, E A), B = diag(E I, E I, G J); the bending part of the viscous
+couple may carry a factor f_b (`rod_model.bending_viscosity`, default 1: the uniaxial
+law's), beta B diag(f_b, f_b, 1) dkappa/dt, for the 3D section's non-uniaxial viscous
+stress (validation.section.slice_viscosity). With
 `rod_model.section_law = "finite"` the stretch and bending parts of S and B and the
 load-free strains (sigma*_3, kappa*) are instead the 3D model's multiplicative law
 reduced to each section (`stimulus.finite_section`): stiffer where the material is
@@ -68,6 +71,7 @@ class RodParams(eqx.Module):
     S: jax.Array  # (3,) shear/stretch stiffness (N)
     B: jax.Array  # (3,) bend/twist stiffness (N m^2)
     beta: jax.Array  # Kelvin–Voigt time (s)
+    beta_kappa: jax.Array  # (3,) of the bend/twist rates: beta (f_b, f_b, 1), f_b rod_model.bending_viscosity
     node_mass: jax.Array  # (N+1,)
     body_inertia: jax.Array  # (3,) per element (kg m^2)
     gravity: jax.Array  # (3,) lab (m/s^2)
@@ -163,7 +167,9 @@ def make_params(scene: Scene) -> RodParams:
         l0=f(l0), radius=f(r.radius),
         S=f([k_shear * G * A, k_shear * G * A, E * A]),
         B=f([E * I, E * I, G * 2 * I]),
-        beta=f(scene.damping.time), node_mass=f(node_mass),
+        beta=f(scene.damping.time),
+        beta_kappa=f(scene.damping.time * np.array([m.bending_viscosity, m.bending_viscosity, 1.0])),
+        node_mass=f(node_mass),
         body_inertia=f(r.density * l0 * np.array([I, I, 2 * I])),
         gravity=f(g_vec), normal=f(n), mu=f(scene.ground.friction),
         k_contact=f(k_c), c_contact=f(c_c), smooth=f(0.1 * found.delta),
@@ -300,7 +306,7 @@ def internal_loads(x, v, q, w, mean_eps, kstar, p: RodParams, stiff=None):
         sig, kap = fn(x, zero)
         dsig, dkap = jnp.zeros_like(sig), jnp.zeros_like(kap)
     sig_e, kap_e = elastic_strains(sig, kap, mean_eps, kstar)
-    n_stress, m_stress = section_stresses(sig_e + p.beta * dsig, kap_e + p.beta * dkap,
+    n_stress, m_stress = section_stresses(sig_e + p.beta * dsig, kap_e + p.beta_kappa * dkap,
                                           stiff, p)
     _, vjp = jax.vjp(fn, x, zero)
     gx, gphi = vjp((p.l0 * n_stress, p.l0 * m_stress))
@@ -382,25 +388,25 @@ def strain_rates(y, p: RodParams):
 def viscous_power(dsig, dkap, stiff, p: RodParams):
     """Kelvin-Voigt dissipation (W) of the strain rates (dsig (N,3), dkap (N-1,3), the
     shapes of `strains`): its stretch and shear part per element (N,) and its bending
-    and twist part per interior node (N-1,), beta (n . dsigma + m . dkappa) l0 with the
-    section's stress resultants of the rates (each >= 0)."""
-    n, m = section_stresses(dsig, dkap, stiff, p)
-    return (p.beta * p.l0 * jnp.sum(n * dsig, axis=-1),
-            p.beta * p.l0 * jnp.sum(m * dkap, axis=-1))
+    and twist part per interior node (N-1,), (n . dsigma + m . dkappa) l0 with the
+    section's viscous resultants n of beta dsigma and m of beta diag(f_b, f_b, 1) dkappa
+    (each >= 0)."""
+    n, m = section_stresses(p.beta * dsig, p.beta_kappa * dkap, stiff, p)
+    return p.l0 * jnp.sum(n * dsig, axis=-1), p.l0 * jnp.sum(m * dkap, axis=-1)
 
 
 def section_resultants(t, y_s, p: RodParams):
     """The stress resultants of the section law at one state, in the material frames:
     elastic n (N,3) (N) and m (N-1,3) (N m), S (sigma - sigma*) and B (kappa - kappa*),
-    and viscous, beta S dsigma/dt and beta B dkappa/dt (with the finite law its
-    stiffness); m at the interior nodes where kappa lives."""
+    and viscous, beta S dsigma/dt and beta B diag(f_b, f_b, 1) dkappa/dt (with the
+    finite law its stiffness); m at the interior nodes where kappa lives."""
     y = to_si(y_s, p)
     qn, (sig, kap), (dsig, dkap) = strain_rates(y, p)
     mean, kstar, stiff = section_law(t, rot.to_matrix(qn), p)
     if p.has_lag:
         mean, kstar = lagged_eigenstrain(y, p)
     n_el, m_el = section_stresses(*elastic_strains(sig, kap, mean, kstar), stiff, p)
-    n_v, m_v = section_stresses(p.beta * dsig, p.beta * dkap, stiff, p)
+    n_v, m_v = section_stresses(p.beta * dsig, p.beta_kappa * dkap, stiff, p)
     return dict(n_elastic=n_el, m_elastic=m_el, n_viscous=n_v, m_viscous=m_v)
 
 
@@ -410,7 +416,7 @@ def power_budget(t, y_s, p: RodParams):
     stimulus  power of the elastic stresses on the rate of the eigenstrain field,
               -(n_el . d sigma*/dt + m_el . d kappa*/dt) l0 summed: the drive (the field
               moves through the material as the rod turns, or changes on its schedule);
-    viscous   Kelvin–Voigt dissipation, beta (dsigma S dsigma + dkappa B dkappa) l0 >= 0;
+    viscous   Kelvin–Voigt dissipation, beta (dsigma S dsigma + dkappa B F_b dkappa) l0 >= 0;
     contact   power of the ground's forces and couples (penalty, contact damping and
               friction; negative: friction and impact losses);
     push      power of the pushes.

@@ -181,6 +181,13 @@ class RodModelSettings:
             "element's contact radius is R (1 - nu_s <eps*>), its mean over the section "
             "(the 3D sections do: 1.046 R in the rolling light-angle rod's middle, "
             "measured); off (default): rigid disks of radius R, as in the paper's rod"))
+    bending_viscosity: float = _q(1.0, "", gt=0.0, doc="factor on the Kelvin-Voigt "
+                                  "bending couple beta B dkappa/dt (1: the uniaxial law's, "
+                                  "default). The 3D law's section carries more: 1.216 in "
+                                  "the rolling light-angle rod (finite law); "
+                                  "validation.section.slice_viscosity computes it from the "
+                                  "3D section (fem3d.section.Slice) at the rod's own "
+                                  "steady rolling")
     n_elements: int = field(default=20, metadata=dict(doc="rod elements along the length"))
     integrator: str = field(default="ros34pw2", metadata=dict(
         doc="'ros34pw2' (default: Rosenbrock-W, one Jacobian per step; ~4.5x faster on "

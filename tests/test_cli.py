@@ -85,7 +85,21 @@ def test_validate_rejects_bad_input_before_compute(capsys, tmp_path):
     assert main(["validate", "fig11", "--fem-mesh", "huge", "--out", str(tmp_path / "v"),
                  "--quiet"]) == 2
     assert "unknown preset 'huge'" in capsys.readouterr().err
+    assert main(["validate", "fig11", "--section-mesh", "24", "--out", str(tmp_path / "v"),
+                 "--quiet"]) == 2
+    assert "--section-mesh: section mesh '24'" in capsys.readouterr().err
     assert not (tmp_path / "v").exists()
+
+
+def test_steady_section_viscosity_refuses_a_bad_slice_before_compute(capsys, tmp_path):
+    out = tmp_path / "s"
+    assert main(["steady", "light-angle", "--section-viscosity", "24", "--out", str(out),
+                 "--quiet"]) == 2
+    assert "--section-viscosity: section mesh '24'" in capsys.readouterr().err
+    assert main(["steady", "backward-rolling", "--section-viscosity", "24x3", "--out",
+                 str(out), "--quiet"]) == 2
+    assert "response_time" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_validate_writes_the_report(capsys, tmp_path):

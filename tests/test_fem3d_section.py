@@ -136,3 +136,42 @@ def test_the_section_curls_as_the_finite_law_once_the_depth_is_to_its_surface():
     disk, _ = Slice(R, h, 24, 3, mat, surface_depth=False).free_curvature(-0.19)
     assert abs(np.linalg.norm(surface) / finite - 1.0) < 0.015
     assert np.linalg.norm(disk) / finite - 1.0 > 0.05
+
+
+def test_slice_viscosity_refuses_what_the_slice_cannot_take_before_compute():
+    from rodmodel.scene import Scene, Source, builtin_scene, with_updates
+    from validation.section import slice_viscosity
+
+    scene = builtin_scene("light-angle")
+    with pytest.raises(ValueError, match="rod.response_time"):
+        slice_viscosity(with_updates(scene, {"rod.response_time": "0.5 s"}))
+    with pytest.raises(ValueError, match="exactly one stimulus source"):
+        slice_viscosity(Scene(stimulus=(Source(elevation=1.0), Source(elevation=0.5))))
+    with pytest.raises(ValueError, match="AROUNDxRINGS"):
+        slice_viscosity(scene, mesh="24")
+
+
+@pytest.mark.slow
+def test_the_rod_with_the_3d_sections_viscosity_rolls_as_the_3d_rod():
+    """validation.section.slice_viscosity on light-angle (slice 24x3; ~3 min): the
+    factor it settles on at the rod model's own rolling is the whole 3D rod's viscous
+    over uniaxial-viscous moment in its stored rolling state (validation.compare.
+    same_state, rms over the rod), within 2% (measured 1.216 against 1.206); and the
+    rod model with it rolls within the report's 5% of the 3D mesh limit stored in
+    validation/reference_3d.toml (measured 1.958 against 1.874 mm/s, +4.5%; without
+    it, the finite law 2.372, +26.6%)."""
+    from pathlib import Path
+
+    from rodmodel.scene import builtin_scene, with_updates
+    from validation.compare import same_state
+    from validation.reference import load_points, reference_for
+    from validation.section import slice_viscosity
+
+    scene = builtin_scene("light-angle")
+    sv = slice_viscosity(scene, "24x3")
+    state = Path(__file__).parents[1] / "validation" / "states" / "light-angle-medium.npz"
+    d = same_state(with_updates(scene, {"rod_model.section_law": "finite"}), state)
+    ratio_3d = d["rms"]["3D viscous"] / d["rms"]["3D viscous uniaxial"]
+    assert sv["factor"] == pytest.approx(ratio_3d, rel=2e-2)
+    ref = reference_for(scene, load_points())  # .velocity: the mesh limit where there is one
+    assert sv["iterations"][-1]["velocity"] == pytest.approx(ref.velocity, rel=5e-2)

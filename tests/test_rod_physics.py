@@ -168,20 +168,24 @@ def test_energy_is_conserved_without_damping_friction_or_stimulus():
 
 # the finite section law's case is `slow` (~45 s, nearly all of it compiling a third
 # structure; the default suite is held under 15 minutes): `pytest -m slow` runs it
-@pytest.mark.parametrize("response_time, law", [
-    (0.0, "linear"), (0.05, "linear"), pytest.param(0.0, "finite", marks=pytest.mark.slow)])
-def test_power_budget_closes(response_time, law):
+@pytest.mark.parametrize("response_time, law, bending_viscosity", [
+    (0.0, "linear", 1.0), (0.0, "linear", 1.3), (0.05, "linear", 1.0),
+    pytest.param(0.0, "finite", 1.0, marks=pytest.mark.slow)])
+def test_power_budget_closes(response_time, law, bending_viscosity):
     """Rolling under light with damping, friction and (optionally) a response lag: the
     change of kinetic + elastic + gravitational energy equals the time integral of the
     stimulus power minus viscous dissipation plus the ground's power (rod.power_budget,
     computed independently of the integrator from each recorded state). With the finite
     section law the stiffness moves with the field, and the stimulus power includes
-    the elastic energy that change puts in."""
+    the elastic energy that change puts in. With a bending viscosity factor the
+    dynamics and the dissipation both carry it (the same structure as factor 1: no
+    compile of its own)."""
     scene = Scene(
         rod=Rod(density=1.1e6, response_time=response_time), damping=Damping(0.08),
         stimulus=(Source(kind="light", elevation=math.radians(60)),),
         run=Run(duration=0.3, output_interval=0.002, stop_when_steady=False),
-        rod_model=RodModelSettings(n_elements=8, rtol=1e-5, atol=1e-7, section_law=law))
+        rod_model=RodModelSettings(n_elements=8, rtol=1e-5, atol=1e-7, section_law=law,
+                                   bending_viscosity=bending_viscosity))
     res = simulate(scene)
     P = res.power()
     E = sum(res.energy().values())
@@ -195,6 +199,35 @@ def test_power_budget_closes(response_time, law):
     assert drive > 0 and np.all(P["viscous"] >= 0)
     assert np.abs(P["contact"]).max() > 0  # friction and contact take part
     assert np.abs((E - E[0]) - work).max() < 0.01 * drive
+
+
+def test_bending_viscosity_scales_the_viscous_bending_couple_only():
+    """rod_model.bending_viscosity f: at one moving state the viscous bending couple and
+    its dissipation are f times factor 1's; the twist part, the viscous forces and the
+    elastic resultants are unchanged."""
+    def at(f):
+        scene = Scene(rod=Rod(density=1e6), stimulus=(Source(elevation=1.0),),
+                      rod_model=RodModelSettings(n_elements=8, bending_viscosity=f))
+        p = rod.make_params(scene)
+        y = rod.to_si(rod.initial_state(scene, p), p)
+        key = jax.random.PRNGKey(1)
+        y = y.at[:, 0:6].add(1e-5 * jax.random.normal(key, (9, 6)))
+        y = y.at[:8, 10:13].add(jax.random.normal(key, (8, 3)))
+        res = rod.section_resultants(0.1, rod.to_scaled(y, p), p)
+        _, _, (dsig, dkap) = rod.strain_rates(y, p)
+        return res, rod.viscous_power(dsig, dkap, None, p), np.asarray(dkap) * float(p.l0)
+
+    (r1, (ps1, pb1), dk), (r2, (ps2, pb2), _) = at(1.0), at(1.3)
+    np.testing.assert_allclose(r2["m_viscous"][:, :2], 1.3 * r1["m_viscous"][:, :2], rtol=1e-12)
+    assert np.abs(r1["m_viscous"][:, :2]).max() > 0
+    for k in ("n_viscous", "n_elastic", "m_elastic"):
+        np.testing.assert_allclose(r2[k], r1[k], rtol=1e-12)
+    np.testing.assert_allclose(r2["m_viscous"][:, 2], r1["m_viscous"][:, 2], rtol=1e-12)
+    np.testing.assert_allclose(ps2, ps1, rtol=1e-12)
+    # the dissipation: the bending part of each node's grows by 0.3x, its twist part not
+    bend = np.sum(np.asarray(r1["m_viscous"])[:, :2] * dk[:, :2], axis=-1)
+    np.testing.assert_allclose(pb2 - pb1, 0.3 * bend, rtol=1e-9, atol=1e-12 * np.abs(pb1).max())
+    assert bend.sum() > 0
 
 
 def test_vector_field_is_objective():

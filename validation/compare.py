@@ -18,7 +18,7 @@ import numpy as np
 from rodmodel.measures import ground_coordinates, mass_centre
 from rodmodel.output import jsonable
 from rodmodel.scene import Scene
-from validation.section import viscous_split_couple
+from validation.section import nearest_rotation, rod_section_load, viscous_split_couple
 
 COMPARED = ("mean_velocity", "steady_velocity", "spin_rate", "heading_change",
             "radius_of_curvature")
@@ -180,12 +180,6 @@ def dissipation_profile(scene: Scene, state, n_elements: int = 60, bins: int = 1
                     "spin_rate": float(sol.spin_rate)}}
 
 
-def _nearest_rotation(A):
-    """The rotation nearest to A (3, 3): its polar factor with det +1."""
-    U, _, Vt = np.linalg.svd(A)
-    return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-
-
 def rod_state_of_3d(scene: Scene, model, state):
     """The rod model put into a 3D state's kinematics: ``(scene, params, y)`` with y
     the SI state (N+1, W) of a rod with one element per layer of the mesh (N =
@@ -215,7 +209,7 @@ def rod_state_of_3d(scene: Scene, model, state):
     r = x - c[:, None]
     r0 = X0 - model.centreline(np.zeros_like(state.u))[:, None]
 
-    layer_R = np.array([_nearest_rotation(np.einsum("n,ni,nj->ij", m[k], r[k], r0[k]))
+    layer_R = np.array([nearest_rotation(np.einsum("n,ni,nj->ij", m[k], r[k], r0[k]))
                         for k in range(nl)])
     inertia = (np.einsum("ln,lnk,lnk->l", m, r, r)[:, None, None] * np.eye(3)
                - np.einsum("ln,lni,lnj->lij", m, r, r))
@@ -227,7 +221,7 @@ def rod_state_of_3d(scene: Scene, model, state):
     p = rod.make_params(sc)
     y = np.array(rod.to_si(rod.initial_state(sc, p), p))
     start = np.asarray(rot.to_matrix(jnp.asarray(y[:1, rod.Q])))[0]
-    frames = np.array([_nearest_rotation(layer_R[i] + layer_R[i + 1]) @ start for i in range(N)])
+    frames = np.array([nearest_rotation(layer_R[i] + layer_R[i + 1]) @ start for i in range(N)])
     y[:, rod.X], y[:, rod.V] = c, vc
     y[:N, rod.Q] = np.array([np.asarray(rot.from_matrix(jnp.asarray(f))) for f in frames])
     y[:N, rod.W] = np.einsum("nji,nj->ni", frames, 0.5 * (omega[:-1] + omega[1:]))
@@ -251,7 +245,7 @@ def _rod_in_3d(scene: Scene, state) -> dict:
     res = {k: np.asarray(a) for k, a in rod.section_resultants(st.t, ys, p).items()}
     _, (_, kap), _ = rod.strain_rates(jnp.asarray(y), p)
     frames = np.asarray(rot.to_matrix(rot.normalize(jnp.asarray(y[:N, rod.Q]))))
-    node_frames = np.array([_nearest_rotation(a) for a in frames[:-1] + frames[1:]])
+    node_frames = np.array([nearest_rotation(a) for a in frames[:-1] + frames[1:]])
     sm = model.section_moments(st)
     s_node = np.arange(1, N) / N
 
@@ -332,24 +326,12 @@ def section_alone(scene: Scene, state, resolutions=("24x3", "48x6"), s: float = 
     fourfold ripple). Steady rolling is assumed: the curvature and the light steady
     in the lab while the material turns."""
     from fem3d import kernels as kn
-    from fem3d.section import SectionLoad, Slice
-    from rodmodel.stimulus import mask_fraction, schedule_factor, source_arrays
+    from fem3d.section import Slice
 
     meshes = {spec: parse_section_mesh(spec) for spec in resolutions}
     b = _rod_in_3d(scene, state)
-    st, sc, res, s_node, spin = (b[k] for k in ("st", "sc", "res", "s_node", "spin"))
-    src = source_arrays(sc)
-    if src.count != 1:
-        raise ValueError("section_alone: one stimulus source only (the slice turns one light)")
-    i = int(np.argmin(np.abs(s_node - s)))
-    frame = b["node_frames"][i]
-    ub = frame.T @ np.asarray(src.direction[0])
-    ob = float(np.hypot(ub[0], ub[1]))
-    s_i = np.array([s_node[i]])
-    amp = float(src.amplitude[0] * schedule_factor(src, float(st.t))[0]
-                * mask_fraction(s_i, s_i, src.mask)[0, 0])
-    load = SectionLoad(tuple(b["kappa"][i, :2].tolist()), float(0.5 * (spin[i] + spin[i + 1])),
-                       tuple((ub[:2] / ob).tolist()), ob, amp, float(src.depth[0]))
+    st, sc, res, s_node = (b[k] for k in ("st", "sc", "res", "s_node"))
+    load, i = rod_section_load(sc, b["p"], b["y"], float(st.t), s)
     at_node = {k: b["at_nodes"](b["sm"][k])[i] for k in ("elastic", "viscous", "viscous_uniaxial")}
     r = sc.rod
     mat = kn.material(r.youngs_modulus, r.poisson_ratio, r.stimulus_poisson_ratio,

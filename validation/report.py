@@ -11,8 +11,10 @@ also runs in fem3d and the report gives the rod model's difference from it again
 and stored in ``validation/reference_3d.toml`` (:mod:`validation.reference`: a 3D point
 of the 13 mm rod costs hours on 2 cores, see the README's performance section), each
 with its mesh and whether it settled and is mesh-converged, and says "not run" where
-none was; nothing is assumed. Writes ``report.md``, ``report.json`` and one PNG per
-figure.
+none was; nothing is assumed. Where a point has a 3D value, the report also gives
+the rod model with the finite section law and the 3D section's viscous couple
+(:func:`validation.section.slice_viscosity`, ``--section-mesh``). Writes
+``report.md``, ``report.json`` and one PNG per figure.
 """
 
 from __future__ import annotations
@@ -64,9 +66,14 @@ def refined(scene):
 
 
 def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
-             progress: bool = False) -> dict:
+             progress: bool = False, section_mesh: str | None = "24x3",
+             solved: dict | None = None) -> dict:
     """The rows of one figure: parameter value, rod velocity (scene settings and
-    refined), their relative difference, and the 3D velocity if ``fem_mesh``."""
+    refined), their relative difference, and the 3D velocity if ``fem_mesh``.
+    Where a row has a 3D velocity and ``section_mesh`` is given (not with ``quick``),
+    also the rod model with the finite law and the 3D section's viscous couple
+    (validation.section.slice_viscosity on a slice of that mesh, minutes per point):
+    its factor and velocity. ``solved``: such results by scene, shared between cases."""
     from validation.maps import map_scenes, parse_vary, run_map
 
     from .compare import relative_difference
@@ -95,10 +102,29 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             ref = reference_for(s, points)
             fem.append((ref.velocity, f"{ref.label()}, stored {ref.date}")
                        if ref else (math.nan, ""))
+    solved = {} if solved is None else solved
     rows = []
     for i, value in enumerate(axis.values):
         v, vf = float(base["steady_velocity"][i]), float(fine["steady_velocity"][i])
         v3, source = fem[i]
+        f_sv = v_sv = math.nan
+        if section_mesh and not quick and math.isfinite(v3):
+            from rodmodel.scene import scene_to_toml
+
+            from .section import slice_viscosity
+
+            key = (scene_to_toml(scenes[i]), section_mesh)
+            if key not in solved:
+                if progress:
+                    print(f"{case.figure} {axis.key} = {value:g}: the 3D section's viscosity "
+                          f"(slice {section_mesh}) ...", flush=True)
+                try:
+                    sv = slice_viscosity(scenes[i], section_mesh)
+                    solved[key] = (sv["factor"], sv["iterations"][-1]["velocity"])
+                except (ValueError, RuntimeError) as exc:  # the row says "—", the report goes on
+                    print(f"warning: {case.figure} {axis.key} = {value:g}: {exc}", flush=True)
+                    solved[key] = (math.nan, math.nan)
+            f_sv, v_sv = solved[key]
         rows.append({
             axis.key: value, "unit": axis.unit,
             "rod_steady_velocity": v, "rod_refined_steady_velocity": vf,
@@ -111,9 +137,13 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             "fem3d_steady_velocity": v3,
             "fem3d_source": source,
             "rod_vs_fem3d": relative_difference(v, v3),
+            "section_viscosity": f_sv,
+            "rod_section_viscosity_steady_velocity": v_sv,
+            "rod_section_viscosity_vs_fem3d": relative_difference(v_sv, v3),
         })
     return {"figure": case.figure, "scene": case.scene, "key": axis.key, "paper": case.paper,
-            "targeted": case.targeted, "fem3d_mesh": fem_mesh, "rows": rows,
+            "targeted": case.targeted, "fem3d_mesh": fem_mesh, "section_mesh": section_mesh,
+            "rows": rows,
             "rod_run_time_s": float(base.attrs["run_time_s"])}
 
 
@@ -131,14 +161,20 @@ def markdown(cases: list[dict], quick: bool) -> str:
         lines += ["**Quick settings (8 elements, 0.2 s runs): shapes only, not values.**", ""]
     lines += [f"Target: the rod model within {TARGET:.0%} of the converged 3D velocity on "
               "every case of Figs. 11-13. *Numerical error* is the rod model against itself "
-              "refined (2x elements, rtol / 10, half the friction regularisation).", ""]
+              "refined (2x elements, rtol / 10, half the friction regularisation). "
+              "*rod + 3D section*: where there is a 3D value, the rod model with the finite "
+              "section law and the 3D section's viscous couple (`rod_model.bending_viscosity` "
+              "= f from a slice of the 3D section at the rod's own steady rolling, "
+              "validation.section.slice_viscosity); the verdict is the default rod model's, "
+              "then this one's.", ""]
     for c in cases:
         key = c["key"]
         lines += [f"## {c['figure']} ({c['scene']}, varying {key})", "",
                   f"Paper: {c['paper']}.", ""]
         lines += [f"| {key} ({c['rows'][0]['unit']}) | rod v (mm/s) | refined (mm/s) | "
-                  "numerical error | 3D v (mm/s) | rod vs 3D | verdict | 3D source |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "numerical error | 3D v (mm/s) | rod vs 3D | rod + 3D section v (mm/s) [f] | "
+                  "its vs 3D | verdict | 3D source |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
         for r in c["rows"]:
             d = r["rod_vs_fem3d"]
             if not math.isfinite(d):
@@ -147,16 +183,24 @@ def markdown(cases: list[dict], quick: bool) -> str:
                 verdict = "trend only"
             else:
                 verdict = "within target" if abs(d) <= TARGET else "OUTSIDE target"
+                dsv = r.get("rod_section_viscosity_vs_fem3d", math.nan)
+                if math.isfinite(dsv):
+                    verdict += "; with the 3D section " + (
+                        "within target" if abs(dsv) <= TARGET else "OUTSIDE target")
                 if "not mesh-converged" in r["fem3d_source"]:
                     verdict += " (3D not mesh-converged)"
             # a simulated point that is not steady reports its last window's velocity
             # (a solved steady state, "steady-state", is steady by construction)
             if r["rod_status"] not in ("steady", "steady-state"):
                 verdict += f"; rod {r['rod_status']}, not steady"
+            f_sv = r.get("section_viscosity", math.nan)
+            sv = "—" if not math.isfinite(f_sv) else (
+                f"{_mm(r['rod_section_viscosity_steady_velocity'])} [{f_sv:.3f}]")
             lines.append(f"| {r[key]:.4g} | {_mm(r['rod_steady_velocity'])} | "
                          f"{_mm(r['rod_refined_steady_velocity'])} | "
                          f"{_pct(r['rod_numerical_error'])} | "
-                         f"{_mm(r['fem3d_steady_velocity'])} | {_pct(d)} | {verdict} | "
+                         f"{_mm(r['fem3d_steady_velocity'])} | {_pct(d)} | {sv} | "
+                         f"{_pct(r.get('rod_section_viscosity_vs_fem3d', math.nan))} | {verdict} | "
                          f"{r['fem3d_source'] or '—'} |")
         lines += ["", f"![{c['figure']}]({c['figure']}.png)", ""]
     if not any(c["fem3d_mesh"] for c in cases):
@@ -181,6 +225,9 @@ def plot_case(c: dict, out: Path) -> Path:
     v3 = [1e3 * r["fem3d_steady_velocity"] for r in c["rows"]]
     if any(math.isfinite(v) for v in v3):
         ax.plot(x, v3, "s", label=f"fem3d ({c['fem3d_mesh'] or 'stored runs, finest mesh'})")
+    vs = [1e3 * r.get("rod_section_viscosity_steady_velocity", math.nan) for r in c["rows"]]
+    if any(math.isfinite(v) for v in vs):
+        ax.plot(x, vs, "D", mfc="none", label="rod, finite law + 3D section viscosity")
     ax.set_xlabel(f"{key} ({c['rows'][0]['unit']})")
     ax.set_ylabel("steady velocity (mm/s)")
     ax.set_title(f"{c['figure']} (paper: {c['paper']})", fontsize=9)
@@ -195,9 +242,10 @@ def plot_case(c: dict, out: Path) -> Path:
 
 def validate(figures: list[str] | None = None, quick: bool = False,
              fem_mesh: str | None = None, out: Path = Path("runs/validate"),
-             progress: bool = False) -> Path:
+             progress: bool = False, section_mesh: str | None = "24x3") -> Path:
     """Run the cases (all, or those of ``figures``) and write the report; returns
-    the path of report.md."""
+    the path of report.md. ``section_mesh``: the slice of the 3D section for the
+    rod + 3D section column (None: left out)."""
     from rodmodel.scene import SceneError
 
     known = {c.figure: c for c in CASES}
@@ -219,11 +267,19 @@ def validate(figures: list[str] | None = None, quick: bool = False,
             for s in map_scenes(scene, [parse_vary(scene, case.quick_vary if quick
                                                    else case.vary)]):
                 check_supported(s)
+    if section_mesh:
+        from validation.compare import parse_section_mesh
+
+        try:
+            parse_section_mesh(section_mesh)
+        except ValueError as exc:
+            raise SceneError(f"validate --section-mesh: {exc}") from None
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cases = []
+    cases, solved = [], {}
     for name in chosen:
-        c = run_case(known[name], quick=quick, fem_mesh=fem_mesh, progress=progress)
+        c = run_case(known[name], quick=quick, fem_mesh=fem_mesh, progress=progress,
+                     section_mesh=section_mesh, solved=solved)
         plot_case(c, out)
         cases.append(c)
         (out / "report.json").write_text(json.dumps(jsonable(cases), indent=2))  # as it goes

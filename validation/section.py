@@ -203,3 +203,136 @@ def viscous_split_couple(kstar, omega, beta: float, E: float, nu: float, nu_s: f
         / (1.0 + bw**2)[:, None]
     Dmp = omega[:, None] * np.stack([mp[:, 1], -mp[:, 0]], axis=-1)
     return couple_of_moment(beta * lam * Dmp)
+
+
+# ------------------------------------------------------------------------------------
+# The 3D law's own section in a rod model state (fem3d.section.Slice, nonlinear).
+# At the paper's eigenstrain the linear theory above is only a guide; the slice solves
+# the 3D model's section at the rolling kinematics, and its viscous couple over the
+# uniaxial one is what rod_model.bending_viscosity stands for.
+
+def nearest_rotation(A):
+    """The rotation nearest to A (3, 3): its polar factor with det +1."""
+    U, _, Vt = np.linalg.svd(A)
+    return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+
+
+def rod_section_load(scene, p, y, t: float, s: float = 0.5):
+    """The steady rolling kinematics that the rod's interior node nearest s (fraction
+    of the length) sees in the SI state y (N+1, W) of params p at time t (s), as a
+    fem3d.section.SectionLoad (its curvature and the light in the node's frame, the
+    spin, the lit amplitude with schedule and mask): ``(load, node index)``. One
+    stimulus source only (the slice turns one light)."""
+    import jax.numpy as jnp
+
+    from fem3d.section import SectionLoad
+    from rodmodel import rod
+    from rodmodel import rotations as rot
+    from rodmodel.stimulus import mask_fraction, schedule_factor, source_arrays
+
+    src = source_arrays(scene)
+    if src.count != 1:
+        raise ValueError("the section slice needs exactly one stimulus source (it turns "
+                         f"one light); the scene has {src.count}")
+    N = p.n
+    y = jnp.asarray(y)
+    _, (_, kap), _ = rod.strain_rates(y, p)
+    frames = np.asarray(rot.to_matrix(rot.normalize(y[:N, rod.Q])))
+    s_node = np.arange(1, N) / N
+    i = int(np.argmin(np.abs(s_node - s)))
+    frame = nearest_rotation(frames[i] + frames[i + 1])
+    ub = frame.T @ np.asarray(src.direction[0])
+    ob = float(np.hypot(ub[0], ub[1]))
+    s_i = np.array([s_node[i]])
+    amp = float(src.amplitude[0] * schedule_factor(src, t)[0]
+                * mask_fraction(s_i, s_i, src.mask)[0, 0])
+    spin = np.asarray(y[:N, rod.W][:, 2])
+    load = SectionLoad(tuple(np.asarray(kap)[i, :2].tolist()),
+                       float(0.5 * (spin[i] + spin[i + 1])),
+                       tuple((ub[:2] / ob).tolist()), ob, amp, float(src.depth[0]))
+    return load, i
+
+
+def roll_slice(scene, load, mesh: str = "24x3", steps_per_turn: int = 96,
+               turns: float = 1.25) -> dict:
+    """The 3D model's section (fem3d.section.Slice, ``mesh`` "AROUNDxRINGS", thickness
+    3x its edge around, the scene's material and fem3d law) rolled under ``load`` from
+    rest: its elastic, viscous and uniaxial-viscous couples (2,) (N m, the node frame),
+    each the mean of the last quarter turn (the O-grid's fourfold ripple)."""
+    import math
+
+    from fem3d import kernels as kn
+    from fem3d.section import Slice
+    from validation.compare import parse_section_mesh
+
+    na, nr = parse_section_mesh(mesh)
+    r = scene.rod
+    mat = kn.material(r.youngs_modulus, r.poisson_ratio, r.stimulus_poisson_ratio,
+                      scene.damping.time)
+    sl = Slice(r.radius, 3.0 * 2.0 * math.pi * r.radius / na, na, nr, mat,
+               bool(scene.fem3d.viscous_bbar), bool(scene.fem3d.surface_depth))
+    out = sl.roll(load, steps_per_turn=steps_per_turn, turns=turns)
+    k = max(1, steps_per_turn // 4)
+    return {key: out[key][-k:].mean(axis=0) for key in ("elastic", "viscous", "viscous_uniaxial")}
+
+
+def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations: int = 6,
+                    steps_per_turn: int = 96, turns: float = 1.25, progress=None) -> dict:
+    """``rod_model.bending_viscosity`` from the 3D law's own section at the rod model's
+    steady rolling, solved to a fixed point.
+
+    The rod's finite section law is uniaxial: each fibre's viscous stress is beta E times
+    its axial strain rate. The 3D section (the same neo-Hookean law with the eigen-
+    stretch, Kelvin-Voigt on the full rate) carries more viscous couple at the same
+    curvature rate: the in-plane strains that the lit pattern forces on the section
+    turn with the material, and their rate adds to the axial viscous stress. At the rod
+    model's steady rolling (rodmodel.steady, the finite law, the current factor f),
+    the middle section's kinematics (`rod_section_load`) are put on a slice of the 3D
+    section (`roll_slice`); its viscous couple is parallel to its uniaxial part (to 1e-3
+    in angle on light-angle), and their ratio m_v . m_u / |m_u|^2 is the new f. The
+    rolling slows as f grows, which changes the spin the slice sees, so this repeats
+    until f changes by less than ``tol``. One middle section stands for the whole rod.
+
+    Returns {"factor", "iterations": [{"factor", "velocity" (m/s), "spin" (rad/s),
+    "ratio"}], "steady": the last SteadyRolling (at the returned factor), "mesh"}.
+    Raises ValueError for a scene the slice cannot take (not one source, a response
+    time) and RuntimeError if the steady rolling or the fixed point is not found."""
+    from rodmodel import rod
+    from rodmodel.scene import with_updates
+    from rodmodel.steady import solve_steady, steady_time
+    from rodmodel.stimulus import source_arrays
+    from validation.compare import parse_section_mesh
+
+    # what the slice cannot take fails before any compute
+    if scene.rod.response_time > 0:
+        raise ValueError("slice_viscosity: rod.response_time > 0 (the finite section law "
+                         "needs the instantaneous field); use a scene without it")
+    if source_arrays(scene).count != 1:
+        raise ValueError("slice_viscosity: the section slice needs exactly one stimulus "
+                         f"source (it turns one light); the scene has "
+                         f"{source_arrays(scene).count}")
+    parse_section_mesh(mesh)
+    base = with_updates(scene, {"rod_model.section_law": "finite"})
+    f, history = float(scene.rod_model.bending_viscosity), []
+    for _ in range(max_iterations):
+        sc = with_updates(base, {"rod_model.bending_viscosity": f})
+        # from rest each time: Newton from the previous factor's state stalled at a
+        # residual of 2e-8 (light-angle, 1.0 -> 1.206)
+        st = solve_steady(sc, check_stability=False)
+        if st.status == "not converged":
+            raise RuntimeError(f"slice_viscosity: no steady rolling at bending_viscosity = "
+                               f"{f:.4g} (residual {st.residual:.3g})")
+        p = rod.make_params(sc)
+        load, _ = rod_section_load(sc, p, st.state, steady_time(sc))
+        m = roll_slice(sc, load, mesh, steps_per_turn, turns)
+        mu = m["viscous_uniaxial"]
+        ratio = float(m["viscous"] @ mu / (mu @ mu))
+        history.append({"factor": f, "velocity": float(np.linalg.norm(st.velocity)),
+                        "spin": float(st.spin_rate), "ratio": ratio})
+        if progress:
+            progress(history[-1])
+        if abs(ratio - f) < tol:
+            return {"factor": f, "iterations": history, "steady": st, "mesh": mesh}
+        f = ratio
+    raise RuntimeError(f"slice_viscosity: the factor did not settle in {max_iterations} "
+                       f"solves: {[round(h['ratio'], 4) for h in history]}")
