@@ -44,6 +44,10 @@ is an order-of-magnitude guide, not a reference (README, Known discrepancies).
 The plane-strain solve (scikit-fem, P2 triangles on the unit disk, rigid motions
 pinned) checks the identity and the thick-cylinder closed form (tests/test_section.py).
 Units SI; q = (q_1, q_2) section coordinates (m); moment vectors m[g] = int g q dA.
+
+Beyond linear theory, the last part of this module puts the 3D model's own section
+(fem3d.section.Slice) into a rod model state: :func:`slice_viscosity` takes the rod
+model's ``rod_model.bending_viscosity`` from it at the rod's steady rolling.
 """
 from __future__ import annotations
 
