@@ -107,13 +107,7 @@ def cmd_steady(args) -> int:
     scene = _scene(args)
     viscosity = None
     if args.section_viscosity:
-        from validation.compare import parse_section_mesh
         from validation.section import slice_viscosity
-
-        try:
-            parse_section_mesh(args.section_viscosity)
-        except ValueError as exc:
-            raise SceneError(f"--section-viscosity: {exc}") from None
 
         def report(h):
             if not args.quiet:
@@ -124,8 +118,8 @@ def cmd_steady(args) -> int:
               "finite section law), to a fixed point ...", flush=True)
         try:
             viscosity = slice_viscosity(scene, args.section_viscosity, progress=report)
-        except ValueError as exc:
-            raise SceneError(str(exc)) from None
+        except ValueError as exc:  # refused before any compute
+            raise SceneError(f"--section-viscosity: {exc}") from None
         except RuntimeError as exc:  # no steady rolling, or no fixed point
             print(f"error: {exc}", file=sys.stderr)
             return 1

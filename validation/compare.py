@@ -18,7 +18,8 @@ import numpy as np
 from rodmodel.measures import ground_coordinates, mass_centre
 from rodmodel.output import jsonable
 from rodmodel.scene import Scene
-from validation.section import nearest_rotation, rod_section_load, viscous_split_couple
+from validation.section import (nearest_rotation, rod_section_load, roll_slice, section_slice,
+                                viscous_split_couple)
 
 COMPARED = ("mean_velocity", "steady_velocity", "spin_rate", "heading_change",
             "radius_of_curvature")
@@ -325,25 +326,14 @@ def section_alone(scene: Scene, state, resolutions=("24x3", "48x6"), s: float = 
     the rod's node frame; each slice's the mean of its last quarter turn (the O-grid's
     fourfold ripple). Steady rolling is assumed: the curvature and the light steady
     in the lab while the material turns."""
-    from fem3d import kernels as kn
-    from fem3d.section import Slice
-
     meshes = {spec: parse_section_mesh(spec) for spec in resolutions}
     b = _rod_in_3d(scene, state)
     st, sc, res, s_node = (b[k] for k in ("st", "sc", "res", "s_node"))
     load, i = rod_section_load(sc, b["p"], b["y"], float(st.t), s)
     at_node = {k: b["at_nodes"](b["sm"][k])[i] for k in ("elastic", "viscous", "viscous_uniaxial")}
-    r = sc.rod
-    mat = kn.material(r.youngs_modulus, r.poisson_ratio, r.stimulus_poisson_ratio,
-                      sc.damping.time)
-    slices = {}
-    for spec, (na, nr) in meshes.items():
-        sl = Slice(r.radius, 3.0 * 2.0 * math.pi * r.radius / na, na, nr, mat,
-                   bool(sc.fem3d.viscous_bbar), bool(sc.fem3d.surface_depth))
-        out = sl.roll(load, steps_per_turn=steps_per_turn, turns=turns)
-        k = max(1, steps_per_turn // 4)
-        slices[spec] = {key: out[key][-k:].mean(axis=0).tolist()
-                        for key in ("elastic", "viscous", "viscous_uniaxial")}
+    slices = {spec: {key: a.tolist() for key, a in
+                     roll_slice(section_slice(sc, spec), load, steps_per_turn, turns).items()}
+              for spec in meshes}
     return {"t": float(st.t), "s": float(s_node[i]), "load": load.__dict__,
             "3D": {k: a.tolist() for k, a in at_node.items()},
             "rod": {"elastic": res["m_elastic"][i, :2].tolist(),

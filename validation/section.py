@@ -257,12 +257,9 @@ def rod_section_load(scene, p, y, t: float, s: float = 0.5):
     return load, i
 
 
-def roll_slice(scene, load, mesh: str = "24x3", steps_per_turn: int = 96,
-               turns: float = 1.25) -> dict:
-    """The 3D model's section (fem3d.section.Slice, ``mesh`` "AROUNDxRINGS", thickness
-    3x its edge around, the scene's material and fem3d law) rolled under ``load`` from
-    rest: its elastic, viscous and uniaxial-viscous couples (2,) (N m, the node frame),
-    each the mean of the last quarter turn (the O-grid's fourfold ripple)."""
+def section_slice(scene, mesh: str = "24x3"):
+    """The 3D model's section as a fem3d.section.Slice: ``mesh`` "AROUNDxRINGS",
+    thickness 3x its edge around, the scene's material and fem3d law."""
     import math
 
     from fem3d import kernels as kn
@@ -273,9 +270,15 @@ def roll_slice(scene, load, mesh: str = "24x3", steps_per_turn: int = 96,
     r = scene.rod
     mat = kn.material(r.youngs_modulus, r.poisson_ratio, r.stimulus_poisson_ratio,
                       scene.damping.time)
-    sl = Slice(r.radius, 3.0 * 2.0 * math.pi * r.radius / na, na, nr, mat,
-               bool(scene.fem3d.viscous_bbar), bool(scene.fem3d.surface_depth))
-    out = sl.roll(load, steps_per_turn=steps_per_turn, turns=turns)
+    return Slice(r.radius, 3.0 * 2.0 * math.pi * r.radius / na, na, nr, mat,
+                 bool(scene.fem3d.viscous_bbar), bool(scene.fem3d.surface_depth))
+
+
+def roll_slice(slice_, load, steps_per_turn: int = 96, turns: float = 1.25) -> dict:
+    """A `section_slice` rolled under ``load`` from rest: its elastic, viscous and
+    uniaxial-viscous couples (2,) (N m, the node frame), each the mean of the last
+    quarter turn (the O-grid's fourfold ripple)."""
+    out = slice_.roll(load, steps_per_turn=steps_per_turn, turns=turns)
     k = max(1, steps_per_turn // 4)
     return {key: out[key][-k:].mean(axis=0) for key in ("elastic", "viscous", "viscous_uniaxial")}
 
@@ -292,7 +295,7 @@ def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations
     turn with the material, and their rate adds to the axial viscous stress. At the rod
     model's steady rolling (rodmodel.steady, the finite law, the current factor f),
     the middle section's kinematics (`rod_section_load`) are put on a slice of the 3D
-    section (`roll_slice`); its viscous couple is parallel to its uniaxial part (to 1e-3
+    section (`section_slice`, `roll_slice`); its viscous couple is parallel to its uniaxial part (to 1e-3
     in angle on light-angle), and their ratio m_v . m_u / |m_u|^2 is the new f. The
     rolling slows as f grows, which changes the spin the slice sees, so this repeats
     until f changes by less than ``tol``. One middle section stands for the whole rod.
@@ -305,7 +308,6 @@ def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations
     from rodmodel.scene import with_updates
     from rodmodel.steady import solve_steady, steady_time
     from rodmodel.stimulus import source_arrays
-    from validation.compare import parse_section_mesh
 
     # what the slice cannot take fails before any compute
     if scene.rod.response_time > 0:
@@ -315,7 +317,7 @@ def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations
         raise ValueError("slice_viscosity: the section slice needs exactly one stimulus "
                          f"source (it turns one light); the scene has "
                          f"{source_arrays(scene).count}")
-    parse_section_mesh(mesh)
+    slice_ = section_slice(scene, mesh)  # a bad mesh fails here, before any compute
     base = with_updates(scene, {"rod_model.section_law": "finite"})
     f, history = float(scene.rod_model.bending_viscosity), []
     for _ in range(max_iterations):
@@ -328,7 +330,7 @@ def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations
                                f"{f:.4g} (residual {st.residual:.3g})")
         p = rod.make_params(sc)
         load, _ = rod_section_load(sc, p, st.state, steady_time(sc))
-        m = roll_slice(sc, load, mesh, steps_per_turn, turns)
+        m = roll_slice(slice_, load, steps_per_turn, turns)
         mu = m["viscous_uniaxial"]
         ratio = float(m["viscous"] @ mu / (mu @ mu))
         history.append({"factor": f, "velocity": float(np.linalg.norm(st.velocity)),
