@@ -7,6 +7,11 @@ importing them (or this package) does not import JAX. The rod model itself is
 
 __version__ = "0.1.0"
 
+from . import jitcache as _jitcache  # noqa: E402
+
+# before JAX starts: XLA options that shorten the solvers' compile (jitcache.fast_compile)
+_jitcache.fast_compile()
+
 
 def simulate(scene, progress=False):
     """Run `scene` (a Scene) with the rod model; see rodmodel.simulation.simulate."""

@@ -8,14 +8,24 @@ process compiled the chunk afresh (15–18 s), whatever the cache held. The chun
 its save times increasing from its own t0, so those checks cannot fire; with
 ``EQX_ON_ERROR=nan`` they compile to no callback (a check that did fire would make the
 state NaN, which a run reports as a numerical blow-up) and the chunk is cached.
-Importing this module does not import JAX.
+
+Compiling it at all is the other half (`fast_compile`): XLA:CPU's newer MLIR fusion
+emitters spend 12.3 s on the light-angle chunk where its LLVM emitters take 7.3 s, and
+the code runs as fast. Importing this module does not import JAX.
 """
 
 from __future__ import annotations
 
 import os
 import sys
+from importlib import metadata
 from pathlib import Path
+
+# XLA:CPU option for a shorter compile (see `fast_compile`)
+FAST_COMPILE_FLAG = "--xla_cpu_use_fusion_emitters=false"
+# jaxlib versions it was measured on: an XLA flag that a jaxlib does not know aborts the
+# process ("Unknown flag in XLA_FLAGS"), so it is not passed to any other
+FAST_COMPILE_JAXLIB = ((0, 10), (0, 11))
 
 
 def default_directory() -> Path:
@@ -38,3 +48,33 @@ def enable(directory: str | os.PathLike | None = None,
     jax.config.update("jax_compilation_cache_dir", str(path))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_seconds))
     return path
+
+
+def _jaxlib_version() -> tuple[int, ...] | None:
+    try:
+        return tuple(int(x) for x in metadata.version("jaxlib").split(".")[:2])
+    except (metadata.PackageNotFoundError, ValueError):
+        return None
+
+
+def fast_compile() -> bool:
+    """Add `FAST_COMPILE_FLAG` to ``XLA_FLAGS`` (read when JAX starts its CPU backend,
+    so it acts only if no JAX computation ran before) unless ``XLA_FLAGS`` already set
+    ``xla_cpu_use_fusion_emitters`` (a user's own choice is kept) or jaxlib is not a
+    version it was measured on. Returns whether it was added.
+
+    Why: the rod model's integrator chunk is compiled once per structure (element
+    count, sources, ground, ...) and that compile dominated first runs and the test
+    suite (955 s of compiling in a 1,725 s suite, 616 s of it the chunk). Light-angle,
+    20 elements, 2-core machine: 12.3 s -> 7.3 s to compile the chunk alone, 0.172 ->
+    0.146 s to run it; `validation.bench_rod` (20 and 50 elements, both integrators,
+    both densities): compile and first chunk 18.4-19.8 s -> 13.7-14.4 s, the runs
+    within their spread and the same velocities and step counts to a few steps. The
+    flag selects XLA's older LLVM code emitters for fused loops, a supported path."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    version = _jaxlib_version()
+    if "xla_cpu_use_fusion_emitters" in flags or version is None or not (
+            FAST_COMPILE_JAXLIB[0] <= version < FAST_COMPILE_JAXLIB[1]):
+        return False
+    os.environ["XLA_FLAGS"] = f"{flags} {FAST_COMPILE_FLAG}".strip()
+    return True
