@@ -1,4 +1,5 @@
-"""Keeping compiled solvers between runs: JAX's persistent compilation cache.
+"""Compiling the solvers once and quickly: JAX's persistent compilation cache (`enable`)
+and an XLA option for a shorter compile (`fast_compile`).
 
 JAX writes a compiled function to its on-disk cache only if it does not call back into
 Python, and under equinox's default ``EQX_ON_ERROR=raise`` diffrax's checks of its
@@ -65,11 +66,11 @@ def fast_compile() -> bool:
 
     Why: the rod model's integrator chunk is compiled once per structure (element
     count, sources, ground, ...) and that compile dominated first runs and the test
-    suite (955 s of compiling in a 1,725 s suite, 616 s of it the chunk). Light-angle,
+    suite (955 s of XLA compiles in 1,683 s of tests, 616 s of them the chunk). Light-angle,
     20 elements, 2-core machine: 12.3 s -> 7.3 s to compile the chunk alone, 0.172 ->
     0.146 s to run it; `validation.bench_rod` (20 and 50 elements, both integrators,
     both densities): compile and first chunk 18.4-19.8 s -> 13.7-14.4 s, the runs
-    within their spread and the same velocities and step counts to a few steps. The
+    within 7% either way and the same velocities and step counts to a few steps. The
     flag selects XLA's older LLVM code emitters for fused loops, a supported path."""
     flags = os.environ.get("XLA_FLAGS", "")
     version = _jaxlib_version()
