@@ -112,7 +112,8 @@ def cmd_steady(args) -> int:
         def report(h):
             if not args.quiet:
                 print(f"  bending_viscosity {h['factor']:.4f}: {h['velocity'] * 1e3:.4g} mm/s, "
-                      f"the 3D section's viscous / uniaxial couple {h['ratio']:.4f}", flush=True)
+                      f"the 3D section's viscous / uniaxial couple {h['ratio']:.4f} "
+                      f"(its elastic / the rod law's {h['elastic_ratio']:.4f})", flush=True)
 
         print(f"{scene.name}: the 3D section's viscous couple (slice {args.section_viscosity}, "
               "finite section law), to a fixed point ...", flush=True)

@@ -159,7 +159,8 @@ def test_the_rod_with_the_3d_sections_viscosity_rolls_as_the_3d_rod():
     same_state, rms over the rod), within 2% (measured 1.216 against 1.206); and the
     rod model with it rolls within the report's 5% of the 3D mesh limit stored in
     validation/reference_3d.toml (measured 1.958 against 1.874 mm/s, +4.5%; without
-    it, the finite law 2.372, +26.6%)."""
+    it, the finite law 2.372, +26.6%). The elastic couples, which f does not change,
+    stand in the same ratio in the slice as in the 3D state, within 3%."""
     from pathlib import Path
 
     from rodmodel.scene import builtin_scene, with_updates
@@ -173,5 +174,10 @@ def test_the_rod_with_the_3d_sections_viscosity_rolls_as_the_3d_rod():
     d = same_state(with_updates(scene, {"rod_model.section_law": "finite"}), state)
     ratio_3d = d["rms"]["3D viscous"] / d["rms"]["3D viscous uniaxial"]
     assert sv["factor"] == pytest.approx(ratio_3d, rel=2e-2)
+    # what f leaves alone, reported beside it: the slice's elastic couple over the rod
+    # law's, as the 3D state's over the finite law's in it (rms; measured 1.019 against
+    # 1.031)
+    elastic_3d = d["rms"]["3D elastic"] / d["rms"]["rod elastic"]
+    assert sv["iterations"][-1]["elastic_ratio"] == pytest.approx(elastic_3d, rel=3e-2)
     ref = reference_for(scene, load_points())  # .velocity: the mesh limit where there is one
     assert sv["iterations"][-1]["velocity"] == pytest.approx(ref.velocity, rel=5e-2)

@@ -301,9 +301,13 @@ def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations
     until f changes by less than ``tol``. One middle section stands for the whole rod.
 
     Returns {"factor", "iterations": [{"factor", "velocity" (m/s), "spin" (rad/s),
-    "ratio"}], "steady": the last SteadyRolling (at the returned factor), "mesh"}.
+    "ratio", "elastic_ratio": the slice's elastic couple over the rod law's, in
+    magnitude, which f does not touch}], "steady": the last SteadyRolling (at the
+    returned factor), "mesh"}.
     Raises ValueError for a scene the slice cannot take (not one source, a response
     time) and RuntimeError if the steady rolling or the fixed point is not found."""
+    import jax.numpy as jnp
+
     from rodmodel import rod
     from rodmodel.scene import with_updates
     from rodmodel.steady import solve_steady, steady_time
@@ -329,12 +333,19 @@ def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations
             raise RuntimeError(f"slice_viscosity: no steady rolling at bending_viscosity = "
                                f"{f:.4g} (residual {st.residual:.3g})")
         p = rod.make_params(sc)
-        load, _ = rod_section_load(sc, p, st.state, steady_time(sc))
+        t = steady_time(sc)
+        load, i = rod_section_load(sc, p, st.state, t)
         m = roll_slice(slice_, load, steps_per_turn, turns)
         mu = m["viscous_uniaxial"]
         ratio = float(m["viscous"] @ mu / (mu @ mu))
+        # the elastic couple is not corrected, only reported beside: the finite law's
+        # at that node against the slice's (light-angle: 1.02 at 0.58 mm, 1.09 at 1.32)
+        m_rod = np.asarray(rod.section_resultants(
+            t, rod.to_scaled(jnp.asarray(st.state), p), p)["m_elastic"])[i, :2]
         history.append({"factor": f, "velocity": float(np.linalg.norm(st.velocity)),
-                        "spin": float(st.spin_rate), "ratio": ratio})
+                        "spin": float(st.spin_rate), "ratio": ratio,
+                        "elastic_ratio": float(np.linalg.norm(m["elastic"])
+                                               / np.linalg.norm(m_rod))})
         if progress:
             progress(history[-1])
         if abs(ratio - f) < tol:
