@@ -295,8 +295,9 @@ def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations
     turn with the material, and their rate adds to the axial viscous stress. At the rod
     model's steady rolling (rodmodel.steady, the finite law, the current factor f),
     the middle section's kinematics (`rod_section_load`) are put on a slice of the 3D
-    section (`section_slice`, `roll_slice`); its viscous couple is parallel to its uniaxial part (to 1e-3
-    in angle on light-angle), and their ratio m_v . m_u / |m_u|^2 is the new f. The
+    section (`section_slice`, `roll_slice`); its viscous couple is parallel to its
+    uniaxial part (to 1e-3 in angle on light-angle), and their ratio
+    m_v . m_u / |m_u|^2 is the new f. The
     rolling slows as f grows, which changes the spin the slice sees, so this repeats
     until f changes by less than ``tol``. One middle section stands for the whole rod.
 
