@@ -106,32 +106,40 @@ def cmd_steady(args) -> int:
 
     scene = _scene(args)
     viscosity = None
+    if args.section_elasticity and not args.section_viscosity:
+        raise SceneError("--section-elasticity needs --section-viscosity AROUNDxRINGS (the "
+                         "slice both factors come from), e.g. --section-viscosity 24x3")
     if args.section_viscosity:
         from validation.section import slice_viscosity
 
         def report(h):
             if not args.quiet:
-                print(f"  bending_viscosity {h['factor']:.4f}: {h['velocity'] * 1e3:.4g} mm/s, "
+                print(f"  bending_viscosity {h['factor']:.4f}, bending_elasticity "
+                      f"{h['elastic_factor']:.4f}: {h['velocity'] * 1e3:.4g} mm/s, "
                       f"the 3D section's viscous / uniaxial couple {h['ratio']:.4f} "
                       f"(its elastic / the rod law's {h['elastic_ratio']:.4f})", flush=True)
 
         print(f"{scene.name}: the 3D section's viscous couple (slice {args.section_viscosity}, "
               "finite section law), to a fixed point ...", flush=True)
         try:
-            viscosity = slice_viscosity(scene, args.section_viscosity, progress=report)
+            viscosity = slice_viscosity(scene, args.section_viscosity, progress=report,
+                                        elastic=args.section_elasticity)
         except ValueError as exc:  # refused before any compute
             raise SceneError(f"--section-viscosity: {exc}") from None
         except RuntimeError as exc:  # no steady rolling, or no fixed point
             print(f"error: {exc}", file=sys.stderr)
             return 1
         scene = with_updates(scene, {"rod_model.section_law": "finite",
-                                     "rod_model.bending_viscosity": viscosity["factor"]})
+                                     "rod_model.bending_viscosity": viscosity["factor"],
+                                     "rod_model.bending_elasticity":
+                                         viscosity["elastic_factor"]})
     sol = solve_steady(scene)
     out = Path(args.out or Path("runs") / f"{scene.name}-steady")
     out.mkdir(parents=True, exist_ok=True)
     summary = sol.summary()
     if viscosity:
-        summary["section_viscosity"] = {k: viscosity[k] for k in ("factor", "iterations", "mesh")}
+        summary["section_viscosity"] = {k: viscosity[k] for k in
+                                        ("factor", "elastic_factor", "iterations", "mesh")}
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     m = sol.measures
     print(f"{scene.name}: steady state {sol.status} ({sol.iterations} Newton iterations, "
@@ -148,8 +156,10 @@ def cmd_steady(args) -> int:
             print(f"  mirror-odd modes {sol.odd_growth_rate:.3g} /s (a symmetric run excites "
                   "them only by round-off)")
     if viscosity:
-        print(f"  with the finite section law and bending_viscosity {viscosity['factor']:.4f} "
-              f"(the 3D section's, slice {viscosity['mesh']})")
+        print(f"  with the finite section law, bending_viscosity {viscosity['factor']:.4f} "
+              f"and bending_elasticity {viscosity['elastic_factor']:.4f} (the 3D "
+              f"section's{'' if args.section_elasticity else ': viscosity only'}, slice "
+              f"{viscosity['mesh']})")
     print(f"written {out}/summary.json")
     return 0 if sol.status in ("stable", "drifting") else 1
 
@@ -269,6 +279,11 @@ def build_parser() -> argparse.ArgumentParser:
                                 "section (a slice of this mesh, e.g. 24x3) at the rod's own "
                                 "steady rolling, with the finite section law "
                                 "(validation.section.slice_viscosity; minutes)")
+            p.add_argument("--section-elasticity", action="store_true",
+                           help="with --section-viscosity: also take "
+                                "rod_model.bending_elasticity from the same section (its "
+                                "elastic couple over the finite law's), both to one fixed "
+                                "point")
         if name in ("fem", "compare"):
             p.add_argument("--mesh", help="mesh preset (coarse, medium, fine) or "
                            "AROUNDxRINGSxLAYERS, e.g. 16x1x14")

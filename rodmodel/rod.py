@@ -14,7 +14,9 @@ the rate of the total strain:
 S = diag(k G A, k G A, E A), B = diag(E I, E I, G J); the bending part of the viscous
 couple may carry a factor f_b (`rod_model.bending_viscosity`, default 1: the uniaxial
 law's), beta B diag(f_b, f_b, 1) dkappa/dt, for the 3D section's non-uniaxial viscous
-stress (validation.section.slice_viscosity). With
+stress (validation.section.slice_viscosity); the bending part of the elastic couple
+likewise a factor g_b (`rod_model.bending_elasticity`), B diag(g_b, g_b, 1)
+(kappa - kappa*). With
 `rod_model.section_law = "finite"` the stretch and bending parts of S and B and the
 load-free strains (sigma*_3, kappa*) are instead the 3D model's multiplicative law
 reduced to each section (`stimulus.finite_section`): stiffer where the material is
@@ -72,6 +74,7 @@ class RodParams(eqx.Module):
     B: jax.Array  # (3,) bend/twist stiffness (N m^2)
     beta: jax.Array  # Kelvin–Voigt time (s)
     beta_kappa: jax.Array  # (3,) of the bend/twist rates: beta (f_b, f_b, 1), f_b rod_model.bending_viscosity
+    elastic_kappa: jax.Array  # (3,) of the elastic bend/twist strains: (g_b, g_b, 1), g_b rod_model.bending_elasticity
     node_mass: jax.Array  # (N+1,)
     body_inertia: jax.Array  # (3,) per element (kg m^2)
     gravity: jax.Array  # (3,) lab (m/s^2)
@@ -169,6 +172,7 @@ def make_params(scene: Scene) -> RodParams:
         B=f([E * I, E * I, G * 2 * I]),
         beta=f(scene.damping.time),
         beta_kappa=f(scene.damping.time * np.array([m.bending_viscosity, m.bending_viscosity, 1.0])),
+        elastic_kappa=f([m.bending_elasticity, m.bending_elasticity, 1.0]),
         node_mass=f(node_mass),
         body_inertia=f(r.density * l0 * np.array([I, I, 2 * I])),
         gravity=f(g_vec), normal=f(n), mu=f(scene.ground.friction),
@@ -306,8 +310,8 @@ def internal_loads(x, v, q, w, mean_eps, kstar, p: RodParams, stiff=None):
         sig, kap = fn(x, zero)
         dsig, dkap = jnp.zeros_like(sig), jnp.zeros_like(kap)
     sig_e, kap_e = elastic_strains(sig, kap, mean_eps, kstar)
-    n_stress, m_stress = section_stresses(sig_e + p.beta * dsig, kap_e + p.beta_kappa * dkap,
-                                          stiff, p)
+    n_stress, m_stress = section_stresses(sig_e + p.beta * dsig,
+                                          p.elastic_kappa * kap_e + p.beta_kappa * dkap, stiff, p)
     _, vjp = jax.vjp(fn, x, zero)
     gx, gphi = vjp((p.l0 * n_stress, p.l0 * m_stress))
     return -gx, -gphi
@@ -371,7 +375,7 @@ def energies(t, y_s, p: RodParams):
 
 
 def _elastic_energy(sig_e, kap_e, stiff, p: RodParams):
-    n, m = section_stresses(sig_e, kap_e, stiff, p)
+    n, m = section_stresses(sig_e, p.elastic_kappa * kap_e, stiff, p)
     return 0.5 * p.l0 * (jnp.sum(n * sig_e) + jnp.sum(m * kap_e))
 
 
@@ -405,7 +409,8 @@ def section_resultants(t, y_s, p: RodParams):
     mean, kstar, stiff = section_law(t, rot.to_matrix(qn), p)
     if p.has_lag:
         mean, kstar = lagged_eigenstrain(y, p)
-    n_el, m_el = section_stresses(*elastic_strains(sig, kap, mean, kstar), stiff, p)
+    sig_e, kap_e = elastic_strains(sig, kap, mean, kstar)
+    n_el, m_el = section_stresses(sig_e, p.elastic_kappa * kap_e, stiff, p)
     n_v, m_v = section_stresses(p.beta * dsig, p.beta_kappa * dkap, stiff, p)
     return dict(n_elastic=n_el, m_elastic=m_el, n_viscous=n_v, m_viscous=m_v)
 
@@ -437,7 +442,7 @@ def power_budget(t, y_s, p: RodParams):
         sig_e, kap_e = elastic_strains(sig, kap, mean, kstar)
         rate_sig, rate_kap = elastic_strains(jnp.zeros_like(sig), jnp.zeros_like(kap),
                                              dmean, dkstar)
-        stimulus = p.l0 * (jnp.sum(p.S * sig_e * rate_sig) + jnp.sum(p.B * kap_e * rate_kap))
+        stimulus = p.l0 * (jnp.sum(p.S * sig_e * rate_sig) + jnp.sum(p.B * p.elastic_kappa * kap_e * rate_kap))
     else:
         # the field moves with time (schedule) and through the turning material: its
         # power is the elastic energy's rate at fixed strains (with the finite law the

@@ -188,6 +188,13 @@ class RodModelSettings:
                                   "validation.section.slice_viscosity computes it from the "
                                   "3D section (fem3d.section.Slice) at the rod's own "
                                   "steady rolling")
+    bending_elasticity: float = _q(1.0, "", gt=0.0, doc="factor on the elastic bending "
+                                   "couple B (kappa - kappa*) (1: the section law's, "
+                                   "default). The 3D law's section carries more on a thick "
+                                   "lit rod: 1.10 at 1.32 mm in the rolling light-angle rod "
+                                   "(finite law, 24x3 slice), 1.015 at 0.58 mm; "
+                                   "validation.section.slice_viscosity(elastic=True) "
+                                   "computes it with bending_viscosity")
     n_elements: int = field(default=20, metadata=dict(doc="rod elements along the length"))
     integrator: str = field(default="ros34pw2", metadata=dict(
         doc="'ros34pw2' (default: Rosenbrock-W, one Jacobian per step; ~4.5x faster on "

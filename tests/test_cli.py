@@ -99,6 +99,9 @@ def test_steady_section_viscosity_refuses_a_bad_slice_before_compute(capsys, tmp
     assert main(["steady", "backward-rolling", "--section-viscosity", "24x3", "--out",
                  str(out), "--quiet"]) == 2
     assert "response_time" in capsys.readouterr().err
+    assert main(["steady", "light-angle", "--section-elasticity", "--out", str(out),
+                 "--quiet"]) == 2
+    assert "--section-elasticity needs --section-viscosity" in capsys.readouterr().err
     assert not out.exists()
 
 

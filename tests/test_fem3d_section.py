@@ -181,3 +181,23 @@ def test_the_rod_with_the_3d_sections_viscosity_rolls_as_the_3d_rod():
     assert sv["iterations"][-1]["elastic_ratio"] == pytest.approx(elastic_3d, rel=3e-2)
     ref = reference_for(scene, load_points())  # .velocity: the mesh limit where there is one
     assert sv["iterations"][-1]["velocity"] == pytest.approx(ref.velocity, rel=5e-2)
+
+
+@pytest.mark.slow
+def test_the_thick_rod_with_the_3d_sections_couples_rolls_as_the_3d_rod():
+    """validation.section.slice_viscosity with ``elastic`` on the 1.32 mm light-angle rod
+    (slice 24x3; ~2 min): the rod model with both of the 3D section's bending factors
+    (f = 1.239 viscous, g = 1.101 elastic, measured) rolls within the report's 5% of the
+    whole 3D rod's mesh limit stored in validation/reference_3d.toml (measured 11.30
+    against 11.29 mm/s; with f alone 10.03, -11.1%; the default rod model 11.84,
+    +4.9%). On the 0.58 mm rod the same pair is +8.2% (README, Known discrepancies)."""
+    from rodmodel.scene import builtin_scene, with_updates
+    from validation.reference import load_points, reference_for
+    from validation.section import slice_viscosity
+
+    scene = with_updates(builtin_scene("light-angle"), {"rod.diameter": "1.32 mm"})
+    sv = slice_viscosity(scene, "24x3", elastic=True)
+    assert sv["elastic_factor"] > 1.05  # the thick lit section is stiffer than the law
+    ref = reference_for(scene, load_points())
+    assert ref is not None and ref.velocity == pytest.approx(11.29e-3, rel=1e-3)
+    assert sv["iterations"][-1]["velocity"] == pytest.approx(ref.velocity, rel=5e-2)

@@ -168,24 +168,25 @@ def test_energy_is_conserved_without_damping_friction_or_stimulus():
 
 # the finite section law's case is `slow` (~45 s, nearly all of it compiling a third
 # structure; the default suite is held under 15 minutes): `pytest -m slow` runs it
-@pytest.mark.parametrize("response_time, law, bending_viscosity", [
-    (0.0, "linear", 1.0), (0.0, "linear", 1.3), (0.05, "linear", 1.0),
-    pytest.param(0.0, "finite", 1.0, marks=pytest.mark.slow)])
-def test_power_budget_closes(response_time, law, bending_viscosity):
+@pytest.mark.parametrize("response_time, law, bending_viscosity, bending_elasticity", [
+    (0.0, "linear", 1.0, 1.0), (0.0, "linear", 1.3, 1.15), (0.05, "linear", 1.0, 1.0),
+    pytest.param(0.0, "finite", 1.0, 1.0, marks=pytest.mark.slow)])
+def test_power_budget_closes(response_time, law, bending_viscosity, bending_elasticity):
     """Rolling under light with damping, friction and (optionally) a response lag: the
     change of kinetic + elastic + gravitational energy equals the time integral of the
     stimulus power minus viscous dissipation plus the ground's power (rod.power_budget,
     computed independently of the integrator from each recorded state). With the finite
     section law the stiffness moves with the field, and the stimulus power includes
-    the elastic energy that change puts in. With a bending viscosity factor the
-    dynamics and the dissipation both carry it (the same structure as factor 1: no
-    compile of its own)."""
+    the elastic energy that change puts in. With bending viscosity and elasticity
+    factors the dynamics, the dissipation and the elastic energy carry them (the same
+    structure as factor 1: no compile of its own)."""
     scene = Scene(
         rod=Rod(density=1.1e6, response_time=response_time), damping=Damping(0.08),
         stimulus=(Source(kind="light", elevation=math.radians(60)),),
         run=Run(duration=0.3, output_interval=0.002, stop_when_steady=False),
         rod_model=RodModelSettings(n_elements=8, rtol=1e-5, atol=1e-7, section_law=law,
-                                   bending_viscosity=bending_viscosity))
+                                   bending_viscosity=bending_viscosity,
+                                   bending_elasticity=bending_elasticity))
     res = simulate(scene)
     P = res.power()
     E = sum(res.energy().values())
@@ -201,23 +202,27 @@ def test_power_budget_closes(response_time, law, bending_viscosity):
     assert np.abs((E - E[0]) - work).max() < 0.01 * drive
 
 
+def _resultants_at(**factors):
+    """The section resultants, viscous power and l0 dkappa (N-1, 3) at one moving state
+    of an 8-element lit rod with rod_model factors ``factors``."""
+    scene = Scene(rod=Rod(density=1e6), stimulus=(Source(elevation=1.0),),
+                  rod_model=RodModelSettings(n_elements=8, **factors))
+    p = rod.make_params(scene)
+    y = rod.to_si(rod.initial_state(scene, p), p)
+    key = jax.random.PRNGKey(1)
+    y = y.at[:, 0:6].add(1e-5 * jax.random.normal(key, (9, 6)))
+    y = y.at[:8, 10:13].add(jax.random.normal(key, (8, 3)))
+    res = rod.section_resultants(0.1, rod.to_scaled(y, p), p)
+    _, _, (dsig, dkap) = rod.strain_rates(y, p)
+    return res, rod.viscous_power(dsig, dkap, None, p), np.asarray(dkap) * float(p.l0)
+
+
 def test_bending_viscosity_scales_the_viscous_bending_couple_only():
     """rod_model.bending_viscosity f: at one moving state the viscous bending couple and
     its dissipation are f times factor 1's; the twist part, the viscous forces and the
     elastic resultants are unchanged."""
-    def at(f):
-        scene = Scene(rod=Rod(density=1e6), stimulus=(Source(elevation=1.0),),
-                      rod_model=RodModelSettings(n_elements=8, bending_viscosity=f))
-        p = rod.make_params(scene)
-        y = rod.to_si(rod.initial_state(scene, p), p)
-        key = jax.random.PRNGKey(1)
-        y = y.at[:, 0:6].add(1e-5 * jax.random.normal(key, (9, 6)))
-        y = y.at[:8, 10:13].add(jax.random.normal(key, (8, 3)))
-        res = rod.section_resultants(0.1, rod.to_scaled(y, p), p)
-        _, _, (dsig, dkap) = rod.strain_rates(y, p)
-        return res, rod.viscous_power(dsig, dkap, None, p), np.asarray(dkap) * float(p.l0)
-
-    (r1, (ps1, pb1), dk), (r2, (ps2, pb2), _) = at(1.0), at(1.3)
+    (r1, (ps1, pb1), dk), (r2, (ps2, pb2), _) = (_resultants_at(bending_viscosity=1.0),
+                                                 _resultants_at(bending_viscosity=1.3))
     np.testing.assert_allclose(r2["m_viscous"][:, :2], 1.3 * r1["m_viscous"][:, :2], rtol=1e-12)
     assert np.abs(r1["m_viscous"][:, :2]).max() > 0
     for k in ("n_viscous", "n_elastic", "m_elastic"):
@@ -228,6 +233,22 @@ def test_bending_viscosity_scales_the_viscous_bending_couple_only():
     bend = np.sum(np.asarray(r1["m_viscous"])[:, :2] * dk[:, :2], axis=-1)
     np.testing.assert_allclose(pb2 - pb1, 0.3 * bend, rtol=1e-9, atol=1e-12 * np.abs(pb1).max())
     assert bend.sum() > 0
+
+
+def test_bending_elasticity_scales_the_elastic_bending_couple_only():
+    """rod_model.bending_elasticity g: at one moving state the elastic bending couple is
+    g times factor 1's; its twist part, the elastic forces, every viscous resultant and
+    the dissipation are unchanged (the dynamics and the energy carry g too:
+    test_power_budget_closes)."""
+    (r1, p1, _), (r2, p2, _) = (_resultants_at(bending_elasticity=1.0),
+                                _resultants_at(bending_elasticity=1.2))
+    np.testing.assert_allclose(r2["m_elastic"][:, :2], 1.2 * r1["m_elastic"][:, :2], rtol=1e-12)
+    assert np.abs(r1["m_elastic"][:, :2]).max() > 0
+    np.testing.assert_allclose(r2["m_elastic"][:, 2], r1["m_elastic"][:, 2], rtol=1e-12)
+    for k in ("n_viscous", "n_elastic", "m_viscous"):
+        np.testing.assert_allclose(r2[k], r1[k], rtol=1e-12)
+    for a, b in zip(p1, p2):
+        np.testing.assert_allclose(b, a, rtol=1e-12)
 
 
 def test_vector_field_is_objective():

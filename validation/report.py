@@ -12,8 +12,8 @@ and stored in ``validation/reference_3d.toml`` (:mod:`validation.reference`: a 3
 of the 13 mm rod costs hours on 2 cores, see the README's performance section), each
 with its mesh and whether it settled and is mesh-converged, and says "not run" where
 none was; nothing is assumed. Where a point has a 3D value, the report also gives
-the rod model with the finite section law and the 3D section's viscous couple
-(:func:`validation.section.slice_viscosity`, ``--section-mesh``). Writes
+the rod model with the finite section law and the 3D section's viscous and elastic
+bending couples (:func:`validation.section.slice_viscosity`, ``--section-mesh``). Writes
 ``report.md``, ``report.json`` and one PNG per figure.
 """
 
@@ -71,9 +71,9 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
     """The rows of one figure: parameter value, rod velocity (scene settings and
     refined), their relative difference, and the 3D velocity if ``fem_mesh``.
     Where a row has a 3D velocity and ``section_mesh`` is given (not with ``quick``),
-    also the rod model with the finite law and the 3D section's viscous couple
-    (validation.section.slice_viscosity on a slice of that mesh, minutes per point):
-    its factor and velocity. ``solved``: such results by scene, shared between cases."""
+    also the rod model with the finite law and the 3D section's viscous and elastic
+    couples (validation.section.slice_viscosity with ``elastic``, on a slice of that
+    mesh, minutes per point): its factors f, g and velocity. ``solved``: such results by scene, shared between cases."""
     from validation.maps import map_scenes, parse_vary, run_map
 
     from .compare import relative_difference
@@ -107,7 +107,7 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
     for i, value in enumerate(axis.values):
         v, vf = float(base["steady_velocity"][i]), float(fine["steady_velocity"][i])
         v3, source = fem[i]
-        f_sv = v_sv = math.nan
+        f_sv = g_sv = v_sv = math.nan
         if section_mesh and not quick and math.isfinite(v3):
             from rodmodel.scene import scene_to_toml
 
@@ -116,15 +116,16 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             key = (scene_to_toml(scenes[i]), section_mesh)
             if key not in solved:
                 if progress:
-                    print(f"{case.figure} {axis.key} = {value:g}: the 3D section's viscosity "
+                    print(f"{case.figure} {axis.key} = {value:g}: the 3D section's couples "
                           f"(slice {section_mesh}) ...", flush=True)
                 try:
-                    sv = slice_viscosity(scenes[i], section_mesh)
-                    solved[key] = (sv["factor"], sv["iterations"][-1]["velocity"])
+                    sv = slice_viscosity(scenes[i], section_mesh, elastic=True)
+                    solved[key] = (sv["factor"], sv["elastic_factor"],
+                                   sv["iterations"][-1]["velocity"])
                 except (ValueError, RuntimeError) as exc:  # the row says "—", the report goes on
                     print(f"warning: {case.figure} {axis.key} = {value:g}: {exc}", flush=True)
-                    solved[key] = (math.nan, math.nan)
-            f_sv, v_sv = solved[key]
+                    solved[key] = (math.nan, math.nan, math.nan)
+            f_sv, g_sv, v_sv = solved[key]
         rows.append({
             axis.key: value, "unit": axis.unit,
             "rod_steady_velocity": v, "rod_refined_steady_velocity": vf,
@@ -138,6 +139,7 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             "fem3d_source": source,
             "rod_vs_fem3d": relative_difference(v, v3),
             "section_viscosity": f_sv,
+            "section_elasticity": g_sv,
             "rod_section_viscosity_steady_velocity": v_sv,
             "rod_section_viscosity_vs_fem3d": relative_difference(v_sv, v3),
         })
@@ -163,8 +165,9 @@ def markdown(cases: list[dict], quick: bool) -> str:
               "every case of Figs. 11-13. *Numerical error* is the rod model against itself "
               "refined (2x elements, rtol / 10, half the friction regularisation). "
               "*rod + 3D section*: where there is a 3D value, the rod model with the finite "
-              "section law and the 3D section's viscous couple (`rod_model.bending_viscosity` "
-              "= f from a slice of the 3D section at the rod's own steady rolling, "
+              "section law and the 3D section's viscous and elastic bending couples "
+              "(`rod_model.bending_viscosity` = f, `rod_model.bending_elasticity` = g, from a "
+              "slice of the 3D section at the rod's own steady rolling, "
               "validation.section.slice_viscosity); the verdict is the default rod model's, "
               "then this one's.", ""]
     for c in cases:
@@ -172,7 +175,7 @@ def markdown(cases: list[dict], quick: bool) -> str:
         lines += [f"## {c['figure']} ({c['scene']}, varying {key})", "",
                   f"Paper: {c['paper']}.", ""]
         lines += [f"| {key} ({c['rows'][0]['unit']}) | rod v (mm/s) | refined (mm/s) | "
-                  "numerical error | 3D v (mm/s) | rod vs 3D | rod + 3D section v (mm/s) [f] | "
+                  "numerical error | 3D v (mm/s) | rod vs 3D | rod + 3D section v (mm/s) [f, g] | "
                   "its vs 3D | verdict | 3D source |",
                   "|---|---|---|---|---|---|---|---|---|---|"]
         for r in c["rows"]:
@@ -195,7 +198,8 @@ def markdown(cases: list[dict], quick: bool) -> str:
                 verdict += f"; rod {r['rod_status']}, not steady"
             f_sv = r.get("section_viscosity", math.nan)
             sv = "—" if not math.isfinite(f_sv) else (
-                f"{_mm(r['rod_section_viscosity_steady_velocity'])} [{f_sv:.3f}]")
+                f"{_mm(r['rod_section_viscosity_steady_velocity'])} [{f_sv:.3f}, "
+                f"{r.get('section_elasticity', math.nan):.3f}]")
             lines.append(f"| {r[key]:.4g} | {_mm(r['rod_steady_velocity'])} | "
                          f"{_mm(r['rod_refined_steady_velocity'])} | "
                          f"{_pct(r['rod_numerical_error'])} | "
@@ -227,7 +231,7 @@ def plot_case(c: dict, out: Path) -> Path:
         ax.plot(x, v3, "s", label=f"fem3d ({c['fem3d_mesh'] or 'stored runs, finest mesh'})")
     vs = [1e3 * r.get("rod_section_viscosity_steady_velocity", math.nan) for r in c["rows"]]
     if any(math.isfinite(v) for v in vs):
-        ax.plot(x, vs, "D", mfc="none", label="rod, finite law + 3D section viscosity")
+        ax.plot(x, vs, "D", mfc="none", label="rod, finite law + 3D section couples")
     ax.set_xlabel(f"{key} ({c['rows'][0]['unit']})")
     ax.set_ylabel("steady velocity (mm/s)")
     ax.set_title(f"{c['figure']} (paper: {c['paper']})", fontsize=9)

@@ -284,8 +284,10 @@ def roll_slice(slice_, load, steps_per_turn: int = 96, turns: float = 1.25) -> d
 
 
 def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations: int = 6,
-                    steps_per_turn: int = 96, turns: float = 1.25, progress=None) -> dict:
-    """``rod_model.bending_viscosity`` from the 3D law's own section at the rod model's
+                    steps_per_turn: int = 96, turns: float = 1.25, progress=None,
+                    elastic: bool = False) -> dict:
+    """``rod_model.bending_viscosity`` (and with ``elastic`` also
+    ``rod_model.bending_elasticity``) from the 3D law's own section at the rod model's
     steady rolling, solved to a fixed point.
 
     The rod's finite section law is uniaxial: each fibre's viscous stress is beta E times
@@ -293,18 +295,22 @@ def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations
     stretch, Kelvin-Voigt on the full rate) carries more viscous couple at the same
     curvature rate: the in-plane strains that the lit pattern forces on the section
     turn with the material, and their rate adds to the axial viscous stress. At the rod
-    model's steady rolling (rodmodel.steady, the finite law, the current factor f),
+    model's steady rolling (rodmodel.steady, the finite law, the current factors),
     the middle section's kinematics (`rod_section_load`) are put on a slice of the 3D
     section (`section_slice`, `roll_slice`); its viscous couple is parallel to its
     uniaxial part (to 1e-3 in angle on light-angle), and their ratio
-    m_v . m_u / |m_u|^2 is the new f. The
+    m_v . m_u / |m_u|^2 is the new f. The elastic couple differs too (its sign and size
+    on a thick rod: README, Known discrepancies, "The thick rod's elastic couple"); with
+    ``elastic`` the new g is g m_e . m_r / |m_r|^2, m_e the slice's elastic couple and
+    m_r the rod law's at g (the two are parallel to 3 deg on light-angle). The
     rolling slows as f grows, which changes the spin the slice sees, so this repeats
-    until f changes by less than ``tol``. One middle section stands for the whole rod.
+    until each factor changes by less than ``tol``. One middle section stands for the
+    whole rod.
 
-    Returns {"factor", "iterations": [{"factor", "velocity" (m/s), "spin" (rad/s),
-    "ratio", "elastic_ratio": the slice's elastic couple over the rod law's, in
-    magnitude, which f does not touch}], "steady": the last SteadyRolling (at the
-    returned factor), "mesh"}.
+    Returns {"factor": f, "elastic_factor": g (the scene's when not ``elastic``),
+    "iterations": [{"factor", "elastic_factor", "velocity" (m/s), "spin" (rad/s),
+    "ratio", "elastic_ratio": the slice's elastic couple over the rod law's at g, in
+    magnitude}], "steady": the last SteadyRolling (at the returned factors), "mesh"}.
     Raises ValueError for a scene the slice cannot take (not one source, a response
     time) and RuntimeError if the steady rolling or the fixed point is not found."""
     import jax.numpy as jnp
@@ -324,33 +330,36 @@ def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations
                          f"{source_arrays(scene).count}")
     slice_ = section_slice(scene, mesh)  # a bad mesh fails here, before any compute
     base = with_updates(scene, {"rod_model.section_law": "finite"})
-    f, history = float(scene.rod_model.bending_viscosity), []
+    f, g = float(scene.rod_model.bending_viscosity), float(scene.rod_model.bending_elasticity)
+    history = []
     for _ in range(max_iterations):
-        sc = with_updates(base, {"rod_model.bending_viscosity": f})
+        sc = with_updates(base, {"rod_model.bending_viscosity": f,
+                                 "rod_model.bending_elasticity": g})
         # from rest each time: Newton from the previous factor's state stalled at a
         # residual of 2e-8 (light-angle, 1.0 -> 1.206)
         st = solve_steady(sc, check_stability=False)
         if st.status == "not converged":
             raise RuntimeError(f"slice_viscosity: no steady rolling at bending_viscosity = "
-                               f"{f:.4g} (residual {st.residual:.3g})")
+                               f"{f:.4g}, bending_elasticity = {g:.4g} "
+                               f"(residual {st.residual:.3g})")
         p = rod.make_params(sc)
         t = steady_time(sc)
         load, i = rod_section_load(sc, p, st.state, t)
         m = roll_slice(slice_, load, steps_per_turn, turns)
         mu = m["viscous_uniaxial"]
         ratio = float(m["viscous"] @ mu / (mu @ mu))
-        # the elastic couple is not corrected, only reported beside: the finite law's
-        # at that node against the slice's (light-angle: 1.02 at 0.58 mm, 1.09 at 1.32)
         m_rod = np.asarray(rod.section_resultants(
             t, rod.to_scaled(jnp.asarray(st.state), p), p)["m_elastic"])[i, :2]
-        history.append({"factor": f, "velocity": float(np.linalg.norm(st.velocity)),
-                        "spin": float(st.spin_rate), "ratio": ratio,
-                        "elastic_ratio": float(np.linalg.norm(m["elastic"])
-                                               / np.linalg.norm(m_rod))})
+        g_new = g * float(m["elastic"] @ m_rod / (m_rod @ m_rod)) if elastic else g
+        history.append({"factor": f, "elastic_factor": g, "velocity":
+                        float(np.linalg.norm(st.velocity)), "spin": float(st.spin_rate),
+                        "ratio": ratio, "elastic_ratio": float(np.linalg.norm(m["elastic"])
+                                                               / np.linalg.norm(m_rod))})
         if progress:
             progress(history[-1])
-        if abs(ratio - f) < tol:
-            return {"factor": f, "iterations": history, "steady": st, "mesh": mesh}
-        f = ratio
-    raise RuntimeError(f"slice_viscosity: the factor did not settle in {max_iterations} "
-                       f"solves: {[round(h['ratio'], 4) for h in history]}")
+        if abs(ratio - f) < tol and abs(g_new - g) < tol:
+            return {"factor": f, "elastic_factor": g, "iterations": history, "steady": st,
+                    "mesh": mesh}
+        f, g = ratio, g_new
+    raise RuntimeError(f"slice_viscosity: the factors did not settle in {max_iterations} "
+                       f"solves: {[(round(h['ratio'], 4), round(h['elastic_factor'], 4)) for h in history]}")
