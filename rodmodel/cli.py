@@ -106,16 +106,25 @@ def cmd_steady(args) -> int:
 
     scene = _scene(args)
     viscosity = None
-    if args.section_elasticity and not args.section_viscosity:
-        raise SceneError("--section-elasticity needs --section-viscosity AROUNDxRINGS (the "
-                         "slice both factors come from), e.g. --section-viscosity 24x3")
+    for flag, given in (("--section-elasticity", args.section_elasticity),
+                        ("--section-lag", args.section_lag),
+                        ("--section-stations", args.section_stations != "0.5")):
+        if given and not args.section_viscosity:
+            raise SceneError(f"{flag} needs --section-viscosity AROUNDxRINGS (the slice the "
+                             "factors come from), e.g. --section-viscosity 24x3")
+    try:
+        stations = tuple(float(x) for x in args.section_stations.split(","))
+    except ValueError:
+        raise SceneError(f"--section-stations {args.section_stations!r}: expected "
+                         "fractions of the length separated by commas, e.g. 0.5,0.7,0.9")
     if args.section_viscosity:
         from validation.section import slice_viscosity
 
         def report(h):
             if not args.quiet:
                 print(f"  bending_viscosity {h['factor']:.4f}, bending_elasticity "
-                      f"{h['elastic_factor']:.4f}: {h['velocity'] * 1e3:.4g} mm/s, "
+                      f"{h['elastic_factor']:.4f}, elastic_lag {1e3 * h['elastic_lag']:.3g} "
+                      f"ms: {h['velocity'] * 1e3:.4g} mm/s, "
                       f"the 3D section's viscous / uniaxial couple {h['ratio']:.4f} "
                       f"(its elastic / the rod law's {h['elastic_ratio']:.4f})", flush=True)
 
@@ -123,7 +132,8 @@ def cmd_steady(args) -> int:
               "finite section law), to a fixed point ...", flush=True)
         try:
             viscosity = slice_viscosity(scene, args.section_viscosity, progress=report,
-                                        elastic=args.section_elasticity)
+                                        elastic=args.section_elasticity or args.section_lag,
+                                        lag=args.section_lag, stations=stations)
         except ValueError as exc:  # refused before any compute
             raise SceneError(f"--section-viscosity: {exc}") from None
         except RuntimeError as exc:  # no steady rolling, or no fixed point
@@ -132,14 +142,16 @@ def cmd_steady(args) -> int:
         scene = with_updates(scene, {"rod_model.section_law": "finite",
                                      "rod_model.bending_viscosity": viscosity["factor"],
                                      "rod_model.bending_elasticity":
-                                         viscosity["elastic_factor"]})
+                                         viscosity["elastic_factor"],
+                                     "rod_model.elastic_lag": viscosity["elastic_lag"]})
     sol = solve_steady(scene)
     out = Path(args.out or Path("runs") / f"{scene.name}-steady")
     out.mkdir(parents=True, exist_ok=True)
     summary = sol.summary()
     if viscosity:
         summary["section_viscosity"] = {k: viscosity[k] for k in
-                                        ("factor", "elastic_factor", "iterations", "mesh")}
+                                        ("factor", "elastic_factor", "elastic_lag",
+                                         "iterations", "mesh")}
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     m = sol.measures
     print(f"{scene.name}: steady state {sol.status} ({sol.iterations} Newton iterations, "
@@ -156,10 +168,12 @@ def cmd_steady(args) -> int:
             print(f"  mirror-odd modes {sol.odd_growth_rate:.3g} /s (a symmetric run excites "
                   "them only by round-off)")
     if viscosity:
-        print(f"  with the finite section law, bending_viscosity {viscosity['factor']:.4f} "
-              f"and bending_elasticity {viscosity['elastic_factor']:.4f} (the 3D "
-              f"section's{'' if args.section_elasticity else ': viscosity only'}, slice "
-              f"{viscosity['mesh']})")
+        taken = ("all three" if args.section_lag else "the first two"
+                 if args.section_elasticity else "the first")
+        print(f"  with the finite section law, bending_viscosity {viscosity['factor']:.4f}, "
+              f"bending_elasticity {viscosity['elastic_factor']:.4f} and elastic_lag "
+              f"{1e3 * viscosity['elastic_lag']:.3g} ms ({taken} from the 3D section, "
+              f"slice {viscosity['mesh']}, stations {args.section_stations})")
     print(f"written {out}/summary.json")
     return 0 if sol.status in ("stable", "drifting") else 1
 
@@ -242,7 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--quick", action="store_true", help="reduced settings (shapes only)")
     val.add_argument("--section-mesh", default="24x3", help="slice of the 3D section for the "
                      "'rod + 3D section' column, AROUNDxRINGS (default 24x3, the medium "
-                     "mesh's section; ~2-3 min per point with a 3D value); 'none' leaves it out")
+                     "mesh's section; ~7 min per point with a 3D value); 'none' leaves it out")
     val.add_argument("--out", help="output folder (default runs/validate)")
     val.add_argument("--quiet", action="store_true", help="no progress bar")
     val.set_defaults(fn=cmd_validate)
@@ -284,6 +298,16 @@ def build_parser() -> argparse.ArgumentParser:
                                 "rod_model.bending_elasticity from the same section (its "
                                 "elastic couple over the finite law's), both to one fixed "
                                 "point")
+            p.add_argument("--section-lag", action="store_true",
+                           help="with --section-viscosity: also take "
+                                "rod_model.elastic_lag (the elastic couple's direction) "
+                                "and bending_elasticity from the section")
+            p.add_argument("--section-stations", default="0.5", metavar="S1,S2,...",
+                           help="with --section-viscosity: the sections put on the slice, "
+                                "fractions of the length (default 0.5, the middle; each "
+                                "costs a slice per iteration; half the rod, e.g. "
+                                "0.5,0.58,0.66,0.74,0.82,0.9, for a mirror-symmetric "
+                                "rolling)")
         if name in ("fem", "compare"):
             p.add_argument("--mesh", help="mesh preset (coarse, medium, fine) or "
                            "AROUNDxRINGSxLAYERS, e.g. 16x1x14")

@@ -64,6 +64,7 @@ class RodParams(eqx.Module):
     has_friction: bool = eqx.field(static=True)
     has_damping: bool = eqx.field(static=True)
     has_lag: bool = eqx.field(static=True)
+    has_elastic_lag: bool = eqx.field(static=True)
     n_push: int = eqx.field(static=True)
     finite_law: bool = eqx.field(static=True)
     swelling: bool = eqx.field(static=True)
@@ -74,7 +75,9 @@ class RodParams(eqx.Module):
     B: jax.Array  # (3,) bend/twist stiffness (N m^2)
     beta: jax.Array  # Kelvin–Voigt time (s)
     beta_kappa: jax.Array  # (3,) of the bend/twist rates: beta (f_b, f_b, 1), f_b rod_model.bending_viscosity
-    elastic_kappa: jax.Array  # (3,) of the elastic bend/twist strains: (g_b, g_b, 1), g_b rod_model.bending_elasticity
+    # (3,) of the elastic bend/twist strains: (g_b, g_b, 1), g_b rod_model.bending_elasticity
+    elastic_kappa: jax.Array
+    elastic_lag: jax.Array  # tau_e (s), rod_model.elastic_lag
     node_mass: jax.Array  # (N+1,)
     body_inertia: jax.Array  # (3,) per element (kg m^2)
     gravity: jax.Array  # (3,) lab (m/s^2)
@@ -165,6 +168,7 @@ def make_params(scene: Scene) -> RodParams:
         n=N, n_sources=src.count, has_ground=scene.ground.enabled,
         has_friction=scene.ground.enabled and scene.ground.friction > 0,
         has_damping=scene.damping.time > 0, has_lag=r.response_time > 0,
+        has_elastic_lag=m.elastic_lag > 0,
         n_push=len(scene.push), finite_law=m.section_law == "finite" and src.count > 0,
         swelling=bool(m.section_swelling) and src.count > 0,
         l0=f(l0), radius=f(r.radius),
@@ -173,6 +177,7 @@ def make_params(scene: Scene) -> RodParams:
         beta=f(scene.damping.time),
         beta_kappa=f(scene.damping.time * np.array([m.bending_viscosity, m.bending_viscosity, 1.0])),
         elastic_kappa=f([m.bending_elasticity, m.bending_elasticity, 1.0]),
+        elastic_lag=f(m.elastic_lag),
         node_mass=f(node_mass),
         body_inertia=f(r.density * l0 * np.array([I, I, 2 * I])),
         gravity=f(g_vec), normal=f(n), mu=f(scene.ground.friction),
@@ -299,6 +304,27 @@ def elastic_strains(sig, kap, mean_eps, kstar):
     return sig.at[:, 2].add(-mean_eps), kap - 0.5 * (kstar[:-1] + kstar[1:])
 
 
+def lagged_couple(m, w, p: RodParams):
+    """The elastic couples m (N-1,3) at the interior nodes turned about the rod's axis
+    by atan(omega tau_e), omega each node's spin (the mean of its elements' body
+    omega_3, w (N,3)): the couple of a section whose stress pattern trails the material
+    turning through the lit pattern by the time tau_e (`rod_model.elastic_lag`); m
+    itself where tau_e = 0."""
+    if not p.has_elastic_lag:
+        return m
+    phi = jnp.arctan(0.5 * (w[:-1, 2] + w[1:, 2]) * p.elastic_lag)
+    c, s = jnp.cos(phi), jnp.sin(phi)
+    return jnp.stack([c * m[:, 0] - s * m[:, 1], s * m[:, 0] + c * m[:, 1], m[:, 2]], axis=-1)
+
+
+def elastic_resultants(sig_e, kap_e, w, stiff, p: RodParams):
+    """The elastic stress resultants (n (N,3), m (N-1,3), body) of the strains measured
+    from the eigenstrain: the section law's, with the factor g_b on the bending couple
+    and its lag (`lagged_couple`; w (N,3) body angular velocities)."""
+    n, m = section_stresses(sig_e, p.elastic_kappa * kap_e, stiff, p)
+    return n, lagged_couple(m, w, p)
+
+
 def internal_loads(x, v, q, w, mean_eps, kstar, p: RodParams, stiff=None):
     """Elastic + viscous nodal forces (N+1,3) lab and element couples (N,3) body
     (stiff: see `section_law`)."""
@@ -310,8 +336,13 @@ def internal_loads(x, v, q, w, mean_eps, kstar, p: RodParams, stiff=None):
         sig, kap = fn(x, zero)
         dsig, dkap = jnp.zeros_like(sig), jnp.zeros_like(kap)
     sig_e, kap_e = elastic_strains(sig, kap, mean_eps, kstar)
-    n_stress, m_stress = section_stresses(sig_e + p.beta * dsig,
-                                          p.elastic_kappa * kap_e + p.beta_kappa * dkap, stiff, p)
+    if p.has_elastic_lag:  # the lag turns the elastic couple alone
+        n_el, m_el = elastic_resultants(sig_e, kap_e, w, stiff, p)
+        n_v, m_v = section_stresses(p.beta * dsig, p.beta_kappa * dkap, stiff, p)
+        n_stress, m_stress = n_el + n_v, m_el + m_v
+    else:  # one call: the section law is linear in the strains at given stiffness
+        n_stress, m_stress = section_stresses(
+            sig_e + p.beta * dsig, p.elastic_kappa * kap_e + p.beta_kappa * dkap, stiff, p)
     _, vjp = jax.vjp(fn, x, zero)
     gx, gphi = vjp((p.l0 * n_stress, p.l0 * m_stress))
     return -gx, -gphi
@@ -409,8 +440,8 @@ def section_resultants(t, y_s, p: RodParams):
     mean, kstar, stiff = section_law(t, rot.to_matrix(qn), p)
     if p.has_lag:
         mean, kstar = lagged_eigenstrain(y, p)
-    sig_e, kap_e = elastic_strains(sig, kap, mean, kstar)
-    n_el, m_el = section_stresses(sig_e, p.elastic_kappa * kap_e, stiff, p)
+    n_el, m_el = elastic_resultants(*elastic_strains(sig, kap, mean, kstar), y[:p.n, W],
+                                    stiff, p)
     n_v, m_v = section_stresses(p.beta * dsig, p.beta_kappa * dkap, stiff, p)
     return dict(n_elastic=n_el, m_elastic=m_el, n_viscous=n_v, m_viscous=m_v)
 
@@ -420,7 +451,8 @@ def power_budget(t, y_s, p: RodParams):
 
     stimulus  power of the elastic stresses on the rate of the eigenstrain field,
               -(n_el . d sigma*/dt + m_el . d kappa*/dt) l0 summed: the drive (the field
-              moves through the material as the rod turns, or changes on its schedule);
+              moves through the material as the rod turns, or changes on its schedule),
+              with an elastic lag also the turned couple's, -(m_lagged - m_el) . dkappa/dt l0;
     viscous   Kelvin–Voigt dissipation, beta (dsigma S dsigma + dkappa B F_b dkappa) l0 >= 0;
     contact   power of the ground's forces and couples (penalty, contact damping and
               friction; negative: friction and impact losses);
@@ -442,7 +474,8 @@ def power_budget(t, y_s, p: RodParams):
         sig_e, kap_e = elastic_strains(sig, kap, mean, kstar)
         rate_sig, rate_kap = elastic_strains(jnp.zeros_like(sig), jnp.zeros_like(kap),
                                              dmean, dkstar)
-        stimulus = p.l0 * (jnp.sum(p.S * sig_e * rate_sig) + jnp.sum(p.B * p.elastic_kappa * kap_e * rate_kap))
+        stimulus = p.l0 * (jnp.sum(p.S * sig_e * rate_sig)
+                           + jnp.sum(p.B * p.elastic_kappa * kap_e * rate_kap))
     else:
         # the field moves with time (schedule) and through the turning material: its
         # power is the elastic energy's rate at fixed strains (with the finite law the
@@ -451,10 +484,16 @@ def power_budget(t, y_s, p: RodParams):
             mean, kstar, stiff = section_law(
                 tt, rot.to_matrix(rot.multiply(qn, rot.small_rotation(phi))), p)
             return _elastic_energy(*elastic_strains(sig, kap, mean, kstar), stiff, p), (
-                stiff, mean)
+                stiff, mean, kstar)
 
-        _, stimulus, (stiff, mean) = jax.jvp(field_energy, (t, zero), (jnp.ones_like(t), w),
-                                             has_aux=True)
+        _, stimulus, (stiff, mean, kstar) = jax.jvp(
+            field_energy, (t, zero), (jnp.ones_like(t), w), has_aux=True)
+    if p.has_elastic_lag:
+        # the lag's turn of the elastic couple is not from the elastic energy: its power
+        # on the motion, -(m_lagged - m) . dkappa/dt l0, is drive like the field's
+        sig_e, kap_e = elastic_strains(sig, kap, mean, kstar)
+        m_el = section_stresses(sig_e, p.elastic_kappa * kap_e, stiff, p)[1]
+        stimulus = stimulus - p.l0 * jnp.sum((lagged_couple(m_el, w, p) - m_el) * dkap)
     viscous = sum(jnp.sum(part) for part in viscous_power(dsig, dkap, stiff, p)) \
         if p.has_damping else jnp.zeros(())
     contact = jnp.zeros(())

@@ -195,6 +195,14 @@ class RodModelSettings:
                                    "(finite law, 24x3 slice), 1.015 at 0.58 mm; "
                                    "validation.section.slice_viscosity(elastic=True) "
                                    "computes it with bending_viscosity")
+    elastic_lag: float = _q(0.0, "s", ge=0.0, doc="lag time tau_e of the elastic bending "
+                            "couple: it is turned about the rod's axis by atan(omega "
+                            "tau_e), omega the section's spin, as the couple of a section "
+                            "whose stress pattern trails the lit pattern the material turns "
+                            "through (0: none, default); validation.section.slice_viscosity"
+                            "(elastic=True, lag=True) takes it from the 3D section "
+                            "with bending_elasticity; steady solves reach it by "
+                            "continuation from the rolling without it")
     n_elements: int = field(default=20, metadata=dict(doc="rod elements along the length"))
     integrator: str = field(default="ros34pw2", metadata=dict(
         doc="'ros34pw2' (default: Rosenbrock-W, one Jacobian per step; ~4.5x faster on "

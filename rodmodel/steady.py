@@ -171,6 +171,19 @@ def solve_steady(scene: Scene, guess=None, check_stability: bool = True,
         from .simulation import simulate
 
         guess = simulate(scene)
+    lag = scene.rod_model.elastic_lag
+    if guess is None and lag > 0:
+        # the elastic lag by continuation from the rolling without it (in two halves):
+        # from rest with the lag Newton can land on a faster rolling the other way
+        # (0.58 mm light-angle, tau_e = 10.6 ms: 14 mm/s at spin +48 rad/s, where the
+        # continuation gives 1.67 mm/s toward the light)
+        from .scene import with_updates
+
+        guess = solve_steady(with_updates(scene, {"rod_model.elastic_lag": 0.0}),
+                             check_stability=False)
+        if guess.status != "not converged":
+            guess = solve_steady(with_updates(scene, {"rod_model.elastic_lag": 0.5 * lag}),
+                                 guess=guess, check_stability=False)
     if guess is None:
         z, k, res, ok = _continue_from_rest(solve, prob.pack(rod.initial_state(scene, p)), p)
     else:

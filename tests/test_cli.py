@@ -102,6 +102,14 @@ def test_steady_section_viscosity_refuses_a_bad_slice_before_compute(capsys, tmp
     assert main(["steady", "light-angle", "--section-elasticity", "--out", str(out),
                  "--quiet"]) == 2
     assert "--section-elasticity needs --section-viscosity" in capsys.readouterr().err
+    assert main(["steady", "light-angle", "--section-lag", "--out", str(out), "--quiet"]) == 2
+    assert "--section-lag needs --section-viscosity" in capsys.readouterr().err
+    assert main(["steady", "light-angle", "--section-viscosity", "24x3", "--section-stations",
+                 "0.5,x", "--out", str(out), "--quiet"]) == 2
+    assert "--section-stations '0.5,x'" in capsys.readouterr().err
+    assert main(["steady", "light-angle", "--section-viscosity", "24x3", "--section-stations",
+                 "0.5,1.2", "--out", str(out), "--quiet"]) == 2
+    assert "strictly between 0 and 1" in capsys.readouterr().err
     assert not out.exists()
 
 

@@ -149,6 +149,10 @@ def test_slice_viscosity_refuses_what_the_slice_cannot_take_before_compute():
         slice_viscosity(Scene(stimulus=(Source(elevation=1.0), Source(elevation=0.5))))
     with pytest.raises(ValueError, match="AROUNDxRINGS"):
         slice_viscosity(scene, mesh="24")
+    with pytest.raises(ValueError, match="lag=True needs elastic=True"):
+        slice_viscosity(scene, lag=True)
+    with pytest.raises(ValueError, match="strictly between 0 and 1"):
+        slice_viscosity(scene, elastic=True, stations=(0.5, 1.0))
 
 
 @pytest.mark.slow
@@ -164,6 +168,7 @@ def test_the_rod_with_the_3d_sections_viscosity_rolls_as_the_3d_rod():
     from pathlib import Path
 
     from rodmodel.scene import builtin_scene, with_updates
+    from rodmodel.steady import solve_steady
     from validation.compare import same_state
     from validation.reference import load_points, reference_for
     from validation.section import slice_viscosity
@@ -200,4 +205,55 @@ def test_the_thick_rod_with_the_3d_sections_couples_rolls_as_the_3d_rod():
     assert sv["elastic_factor"] > 1.05  # the thick lit section is stiffer than the law
     ref = reference_for(scene, load_points())
     assert ref is not None and ref.velocity == pytest.approx(11.29e-3, rel=1e-3)
+    assert sv["iterations"][-1]["velocity"] == pytest.approx(ref.velocity, rel=5e-2)
+
+
+@pytest.mark.slow
+def test_the_rod_with_the_3d_states_own_section_law_rolls_as_the_3d_rod():
+    """The section law the stored 3D rolling state implies (validation.compare.
+    section_law_fit: its viscous over uniaxial couple f, and its elastic couple as the
+    finite law's scaled by g and turned by a lag, least squares over the rod; measured
+    f = 1.206, g = 1.031, turned -2.7 deg, tau_e = 4.9 ms; ~2 min): the rod model with
+    it rolls within the report's 5% of the 3D mesh limit (measured 1.914 against
+    1.874 mm/s, +2.1%): given the 3D sections' couples, the rest of the rod model
+    (contact, friction, inertia, its kinematics) rolls as the 3D rod. The turn is a lag
+    (the 3D couple trails the law's as the material spins) and varies along the rod
+    (-5.3 deg in the middle, -0.2 deg at s = 0.8), which is why one middle slice does
+    not give it (README, Known discrepancies)."""
+    from pathlib import Path
+
+    from rodmodel.scene import builtin_scene, with_updates
+    from rodmodel.steady import solve_steady
+    from validation.compare import same_state
+    from validation.reference import load_points, reference_for
+
+    scene = with_updates(builtin_scene("light-angle"), {"rod_model.section_law": "finite"})
+    state = Path(__file__).parents[1] / "validation" / "states" / "light-angle-medium.npz"
+    fit = same_state(scene, state)["section_law_fit"]
+    assert fit["elastic_lag"] > 0  # a lag, not a lead
+    st = solve_steady(with_updates(scene, {
+        "rod_model.bending_viscosity": fit["bending_viscosity"],
+        "rod_model.bending_elasticity": fit["bending_elasticity"],
+        "rod_model.elastic_lag": fit["elastic_lag"]}), check_stability=False)
+    assert st.status != "not converged"
+    ref = reference_for(builtin_scene("light-angle"), load_points())
+    assert float(np.linalg.norm(st.velocity)) == pytest.approx(ref.velocity, rel=5e-2)
+
+
+@pytest.mark.slow
+def test_the_thin_rod_with_the_3d_sections_couples_along_half_the_rod_rolls_as_the_3d_rod():
+    """validation.section.slice_viscosity with ``elastic``, ``lag`` and six stations
+    along half of the mirror-symmetric 0.58 mm light-angle rod (slice 24x3; ~7 min):
+    the rod model with the three factors fitted over them (measured f = 1.225, g =
+    1.030, tau_e = 6.4 ms) rolls within the report's 5% of the stored 3D mesh limit
+    (measured 1.835 against 1.874 mm/s, -2.1%; the middle station alone gives 1.550,
+    -17%, and without the lag 2.027, +8.2%)."""
+    from rodmodel.scene import builtin_scene
+    from validation.reference import load_points, reference_for
+    from validation.section import HALF_ROD_STATIONS, slice_viscosity
+
+    scene = builtin_scene("light-angle")
+    sv = slice_viscosity(scene, "24x3", elastic=True, lag=True, stations=HALF_ROD_STATIONS)
+    assert sv["elastic_lag"] > 0
+    ref = reference_for(scene, load_points())
     assert sv["iterations"][-1]["velocity"] == pytest.approx(ref.velocity, rel=5e-2)

@@ -168,10 +168,11 @@ def test_energy_is_conserved_without_damping_friction_or_stimulus():
 
 # the finite section law's case is `slow` (~45 s, nearly all of it compiling a third
 # structure; the default suite is held under 15 minutes): `pytest -m slow` runs it
-@pytest.mark.parametrize("response_time, law, bending_viscosity, bending_elasticity", [
-    (0.0, "linear", 1.0, 1.0), (0.0, "linear", 1.3, 1.15), (0.05, "linear", 1.0, 1.0),
-    pytest.param(0.0, "finite", 1.0, 1.0, marks=pytest.mark.slow)])
-def test_power_budget_closes(response_time, law, bending_viscosity, bending_elasticity):
+@pytest.mark.parametrize("response_time, law, bending_viscosity, bending_elasticity, lag", [
+    (0.0, "linear", 1.0, 1.0, 0.0), (0.0, "linear", 1.3, 1.15, 0.0),
+    (0.0, "linear", 1.0, 1.0, 0.02), (0.05, "linear", 1.0, 1.0, 0.0),
+    pytest.param(0.0, "finite", 1.0, 1.0, 0.0, marks=pytest.mark.slow)])
+def test_power_budget_closes(response_time, law, bending_viscosity, bending_elasticity, lag):
     """Rolling under light with damping, friction and (optionally) a response lag: the
     change of kinetic + elastic + gravitational energy equals the time integral of the
     stimulus power minus viscous dissipation plus the ground's power (rod.power_budget,
@@ -179,14 +180,16 @@ def test_power_budget_closes(response_time, law, bending_viscosity, bending_elas
     section law the stiffness moves with the field, and the stimulus power includes
     the elastic energy that change puts in. With bending viscosity and elasticity
     factors the dynamics, the dissipation and the elastic energy carry them (the same
-    structure as factor 1: no compile of its own)."""
+    structure as factor 1: no compile of its own); with an elastic lag the turned
+    couple's power is drive beside the field's."""
     scene = Scene(
         rod=Rod(density=1.1e6, response_time=response_time), damping=Damping(0.08),
         stimulus=(Source(kind="light", elevation=math.radians(60)),),
         run=Run(duration=0.3, output_interval=0.002, stop_when_steady=False),
         rod_model=RodModelSettings(n_elements=8, rtol=1e-5, atol=1e-7, section_law=law,
                                    bending_viscosity=bending_viscosity,
-                                   bending_elasticity=bending_elasticity))
+                                   bending_elasticity=bending_elasticity,
+                                   elastic_lag=lag))
     res = simulate(scene)
     P = res.power()
     E = sum(res.energy().values())
@@ -249,6 +252,25 @@ def test_bending_elasticity_scales_the_elastic_bending_couple_only():
         np.testing.assert_allclose(r2[k], r1[k], rtol=1e-12)
     for a, b in zip(p1, p2):
         np.testing.assert_allclose(b, a, rtol=1e-12)
+
+
+def test_elastic_lag_turns_the_elastic_bending_couple_by_atan_omega_tau():
+    """rod_model.elastic_lag tau_e: at one moving state each node's elastic bending
+    couple is factor 0's turned about the axis by atan(omega tau_e), omega the mean of
+    its elements' spins (a rotation: the magnitude kept); the twist part and every
+    viscous resultant unchanged."""
+    (r0, _, _), (r1, _, _) = _resultants_at(), _resultants_at(elastic_lag=0.03)
+    w = np.asarray(jax.random.normal(jax.random.PRNGKey(1), (8, 3)))  # _resultants_at's spins
+    phi = np.arctan(0.5 * (w[:-1, 2] + w[1:, 2]) * 0.03)
+    assert np.abs(phi).max() > 0.01
+    a, b = np.asarray(r0["m_elastic"]), np.asarray(r1["m_elastic"])
+    np.testing.assert_allclose(b[:, 0], np.cos(phi) * a[:, 0] - np.sin(phi) * a[:, 1],
+                               rtol=1e-10, atol=1e-14 * np.abs(a).max())
+    np.testing.assert_allclose(b[:, 1], np.sin(phi) * a[:, 0] + np.cos(phi) * a[:, 1],
+                               rtol=1e-10, atol=1e-14 * np.abs(a).max())
+    np.testing.assert_allclose(b[:, 2], a[:, 2], rtol=1e-12)
+    for k in ("n_viscous", "n_elastic", "m_viscous"):
+        np.testing.assert_allclose(r1[k], r0[k], rtol=1e-12)
 
 
 def test_vector_field_is_objective():

@@ -18,8 +18,8 @@ import numpy as np
 from rodmodel.measures import ground_coordinates, mass_centre
 from rodmodel.output import jsonable
 from rodmodel.scene import Scene
-from validation.section import (nearest_rotation, rod_section_load, roll_slice, section_slice,
-                                viscous_split_couple)
+from validation.section import (couple_factors, nearest_rotation, rod_section_load,
+                                roll_slice, section_slice, viscous_split_couple)
 
 COMPARED = ("mean_velocity", "steady_velocity", "spin_rate", "heading_change",
             "radius_of_curvature")
@@ -294,11 +294,31 @@ def same_state(scene: Scene, state) -> dict:
     moments["rod + section elastic"] = moments["rod elastic"] - extra
     rms = {k: float(np.sqrt(np.mean(np.sum(a**2, axis=1)))) for k, a in moments.items()}
     return {"exact": b["exact"], "t": float(st.t), "n_elements": p.n,
+            "section_law_fit": section_law_fit(moments, float(np.mean(spin))),
             "s": b["s_node"].tolist(),
             "spin_rate": {"3D": float(model.spin(st.u, st.v)), "rod": float(np.mean(spin))},
             "moments": {k: a.tolist() for k, a in moments.items()}, "rms": rms,
             "power": {"3D": model.power_budget(st),
                       "rod": {k: float(a) for k, a in rod.power_budget(st.t, b["ys"], p).items()}}}
+
+
+def section_law_fit(moments: dict, spin: float) -> dict:
+    """The rod-model section factors that the 3D state's own sections imply, each a
+    least-squares fit over the rod's interior nodes (``moments``: `same_state`'s, (N-1,
+    2) each): f, the 3D viscous couple over its uniaxial part (what
+    ``rod_model.bending_viscosity`` stands for); and the 3D elastic couple as the rod
+    law's scaled by g and turned by phi about the axis (complex least squares, m_3D ~
+    g e^{i phi} m_rod), with the lag tau_e = tan(phi) / omega at the rod's mean spin
+    omega (rad/s) that turns it so (``rod_model.elastic_lag``; negative: the 3D couple
+    leads). g and tau_e are relative to the scene's rod law, its own bending_elasticity
+    and elastic_lag included."""
+    e3, er = (np.asarray(moments[k]) for k in ("3D elastic", "rod elastic"))
+    f, z = couple_factors(moments["3D viscous"], moments["3D viscous uniaxial"], e3, er)
+    phi = float(np.angle(z))
+    turn_along = np.angle((e3[:, 0] + 1j * e3[:, 1]) / (er[:, 0] + 1j * er[:, 1]))
+    return {"bending_viscosity": f, "bending_elasticity": abs(z), "turn_rad": phi,
+            "elastic_lag": math.tan(phi) / spin if spin else math.nan,
+            "turn_along_rad": turn_along.tolist()}
 
 
 def parse_section_mesh(spec: str) -> tuple[int, int]:
@@ -386,6 +406,13 @@ def print_same_state(d: dict) -> None:
     for name in ("3D", "rod"):
         pw = d["power"][name]
         print(f"power, {name:3s} (uW): " + ", ".join(f"{k} {1e6 * v:.1f}" for k, v in pw.items()))
+    fit = d["section_law_fit"]
+    turns = np.degrees(fit["turn_along_rad"])
+    print(f"the 3D sections as the rod's law (least squares over the rod): bending_viscosity "
+          f"{fit['bending_viscosity']:.4f}, bending_elasticity {fit['bending_elasticity']:.4f}, "
+          f"elastic couple turned {math.degrees(fit['turn_rad']):+.2f} deg (elastic_lag "
+          f"{1e3 * fit['elastic_lag']:.3g} ms; along the rod {turns.min():+.2f} to "
+          f"{turns.max():+.2f} deg)")
 
 
 def print_dissipation(prof: dict) -> None:

@@ -72,8 +72,9 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
     refined), their relative difference, and the 3D velocity if ``fem_mesh``.
     Where a row has a 3D velocity and ``section_mesh`` is given (not with ``quick``),
     also the rod model with the finite law and the 3D section's viscous and elastic
-    couples (validation.section.slice_viscosity with ``elastic``, on a slice of that
-    mesh, minutes per point): its factors f, g and velocity. ``solved``: such results by scene, shared between cases."""
+    couples (validation.section.slice_viscosity with ``elastic`` and ``lag`` at the
+    HALF_ROD_STATIONS, on a slice of that mesh, ~7 minutes per point): its factors f,
+    g, tau_e and velocity. ``solved``: such results by scene, shared between cases."""
     from validation.maps import map_scenes, parse_vary, run_map
 
     from .compare import relative_difference
@@ -107,11 +108,11 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
     for i, value in enumerate(axis.values):
         v, vf = float(base["steady_velocity"][i]), float(fine["steady_velocity"][i])
         v3, source = fem[i]
-        f_sv = g_sv = v_sv = math.nan
+        f_sv = g_sv = tau_sv = v_sv = math.nan
         if section_mesh and not quick and math.isfinite(v3):
             from rodmodel.scene import scene_to_toml
 
-            from .section import slice_viscosity
+            from .section import HALF_ROD_STATIONS, slice_viscosity
 
             key = (scene_to_toml(scenes[i]), section_mesh)
             if key not in solved:
@@ -119,13 +120,14 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
                     print(f"{case.figure} {axis.key} = {value:g}: the 3D section's couples "
                           f"(slice {section_mesh}) ...", flush=True)
                 try:
-                    sv = slice_viscosity(scenes[i], section_mesh, elastic=True)
-                    solved[key] = (sv["factor"], sv["elastic_factor"],
+                    sv = slice_viscosity(scenes[i], section_mesh, elastic=True, lag=True,
+                                         stations=HALF_ROD_STATIONS)
+                    solved[key] = (sv["factor"], sv["elastic_factor"], sv["elastic_lag"],
                                    sv["iterations"][-1]["velocity"])
                 except (ValueError, RuntimeError) as exc:  # the row says "—", the report goes on
                     print(f"warning: {case.figure} {axis.key} = {value:g}: {exc}", flush=True)
-                    solved[key] = (math.nan, math.nan, math.nan)
-            f_sv, g_sv, v_sv = solved[key]
+                    solved[key] = (math.nan, math.nan, math.nan, math.nan)
+            f_sv, g_sv, tau_sv, v_sv = solved[key]
         rows.append({
             axis.key: value, "unit": axis.unit,
             "rod_steady_velocity": v, "rod_refined_steady_velocity": vf,
@@ -140,6 +142,7 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             "rod_vs_fem3d": relative_difference(v, v3),
             "section_viscosity": f_sv,
             "section_elasticity": g_sv,
+            "section_elastic_lag_s": tau_sv,
             "rod_section_viscosity_steady_velocity": v_sv,
             "rod_section_viscosity_vs_fem3d": relative_difference(v_sv, v3),
         })
@@ -166,16 +169,18 @@ def markdown(cases: list[dict], quick: bool) -> str:
               "refined (2x elements, rtol / 10, half the friction regularisation). "
               "*rod + 3D section*: where there is a 3D value, the rod model with the finite "
               "section law and the 3D section's viscous and elastic bending couples "
-              "(`rod_model.bending_viscosity` = f, `rod_model.bending_elasticity` = g, from a "
-              "slice of the 3D section at the rod's own steady rolling, "
-              "validation.section.slice_viscosity); the verdict is the default rod model's, "
-              "then this one's.", ""]
+              "(`rod_model.bending_viscosity` = f, `rod_model.bending_elasticity` = g and "
+              "the elastic couple's lag `rod_model.elastic_lag` = τ_e, fitted over six "
+              "sections along half the rod put on a slice of the 3D section at the rod's "
+              "own steady rolling, validation.section.slice_viscosity); the verdict is the "
+              "default rod model's, then this one's.", ""]
     for c in cases:
         key = c["key"]
         lines += [f"## {c['figure']} ({c['scene']}, varying {key})", "",
                   f"Paper: {c['paper']}.", ""]
         lines += [f"| {key} ({c['rows'][0]['unit']}) | rod v (mm/s) | refined (mm/s) | "
-                  "numerical error | 3D v (mm/s) | rod vs 3D | rod + 3D section v (mm/s) [f, g] | "
+                  "numerical error | 3D v (mm/s) | rod vs 3D | "
+                  "rod + 3D section v (mm/s) [f, g, τ_e ms] | "
                   "its vs 3D | verdict | 3D source |",
                   "|---|---|---|---|---|---|---|---|---|---|"]
         for r in c["rows"]:
@@ -199,7 +204,8 @@ def markdown(cases: list[dict], quick: bool) -> str:
             f_sv = r.get("section_viscosity", math.nan)
             sv = "—" if not math.isfinite(f_sv) else (
                 f"{_mm(r['rod_section_viscosity_steady_velocity'])} [{f_sv:.3f}, "
-                f"{r.get('section_elasticity', math.nan):.3f}]")
+                f"{r.get('section_elasticity', math.nan):.3f}, "
+                f"{1e3 * r.get('section_elastic_lag_s', math.nan):.2f}]")
             lines.append(f"| {r[key]:.4g} | {_mm(r['rod_steady_velocity'])} | "
                          f"{_mm(r['rod_refined_steady_velocity'])} | "
                          f"{_pct(r['rod_numerical_error'])} | "

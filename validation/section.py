@@ -51,6 +51,7 @@ model's ``rod_model.bending_viscosity`` from it at the rod's steady rolling.
 """
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -260,8 +261,6 @@ def rod_section_load(scene, p, y, t: float, s: float = 0.5):
 def section_slice(scene, mesh: str = "24x3"):
     """The 3D model's section as a fem3d.section.Slice: ``mesh`` "AROUNDxRINGS",
     thickness 3x its edge around, the scene's material and fem3d law."""
-    import math
-
     from fem3d import kernels as kn
     from fem3d.section import Slice
     from validation.compare import parse_section_mesh
@@ -283,9 +282,29 @@ def roll_slice(slice_, load, steps_per_turn: int = 96, turns: float = 1.25) -> d
     return {key: out[key][-k:].mean(axis=0) for key in ("elastic", "viscous", "viscous_uniaxial")}
 
 
+def couple_factors(viscous, viscous_uniaxial, elastic, rod_elastic) -> tuple[float, complex]:
+    """How a 3D section law's bending couples stand to the rod's, least squares over
+    stations (each argument (S, 2), N m, the same frames): f, the viscous couple over
+    its uniaxial part (sum m_v . m_u / sum |m_u|^2, what rod_model.bending_viscosity
+    stands for), and z, the elastic couple as the rod law's scaled and turned about the
+    axis, m_e ~ z m_r in complex form (|z| the scale, arg z the turn, rad)."""
+    viscous, uniaxial = np.asarray(viscous), np.asarray(viscous_uniaxial)
+    e3, er = (np.asarray(a)[:, 0] + 1j * np.asarray(a)[:, 1] for a in (elastic, rod_elastic))
+    return (float(np.sum(viscous * uniaxial) / np.sum(uniaxial * uniaxial)),
+            complex(np.sum(np.conj(er) * e3) / np.sum(np.abs(er) ** 2)))
+
+
+#: sections (fractions of the length) along half a mirror-symmetric rolling rod for
+#: `slice_viscosity`'s ``stations``: the middle, where the rod is most bent, to near the
+#: end, where the couples vanish (the 3D state's elastic couple turns from -5.3 deg in
+#: the middle to -0.2 deg at s = 0.8 against the finite law's: README)
+HALF_ROD_STATIONS = (0.5, 0.58, 0.66, 0.74, 0.82, 0.9)
+
+
 def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations: int = 6,
                     steps_per_turn: int = 96, turns: float = 1.25, progress=None,
-                    elastic: bool = False) -> dict:
+                    elastic: bool = False, lag: bool = False,
+                    stations: tuple = (0.5,)) -> dict:
     """``rod_model.bending_viscosity`` (and with ``elastic`` also
     ``rod_model.bending_elasticity``) from the 3D law's own section at the rod model's
     steady rolling, solved to a fixed point.
@@ -302,15 +321,25 @@ def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations
     m_v . m_u / |m_u|^2 is the new f. The elastic couple differs too (its sign and size
     on a thick rod: README, Known discrepancies, "The thick rod's elastic couple"); with
     ``elastic`` the new g is g m_e . m_r / |m_r|^2, m_e the slice's elastic couple and
-    m_r the rod law's at g (the two are parallel to 3 deg on light-angle). The
+    m_r the rod law's at g (the two are parallel to 3 deg on light-angle). With ``lag``
+    (and ``elastic``) the slice's elastic couple is matched in direction too: g becomes
+    g |m_e| / |m_r| and ``rod_model.elastic_lag`` tau_e the lag whose turn
+    atan(omega tau_e) at the node's spin omega takes m_r onto m_e (the slice's couple
+    trails the rod law's: 6 deg at 0.58 mm, 2 deg at 1.32 mm). The
     rolling slows as f grows, which changes the spin the slice sees, so this repeats
-    until each factor changes by less than ``tol``. One middle section stands for the
-    whole rod.
+    until each factor changes by less than ``tol``. ``stations``: the sections
+    (fractions of the length, at the nearest interior nodes) put on the slice; with
+    several, each factor is the least-squares fit over them, as
+    validation.compare.section_law_fit fits a whole 3D state (the default, the middle
+    alone, stands for the whole rod; half the rod is enough for a mirror-symmetric
+    rolling such as light-angle's). Each station costs a slice roll per iteration.
 
     Returns {"factor": f, "elastic_factor": g (the scene's when not ``elastic``),
-    "iterations": [{"factor", "elastic_factor", "velocity" (m/s), "spin" (rad/s),
-    "ratio", "elastic_ratio": the slice's elastic couple over the rod law's at g, in
-    magnitude}], "steady": the last SteadyRolling (at the returned factors), "mesh"}.
+    "elastic_lag": tau_e (s; the scene's when not ``lag``), "iterations": [{"factor",
+    "elastic_factor", "elastic_lag", "velocity" (m/s), "spin" (rad/s), "ratio",
+    "elastic_ratio": the slice's elastic couple over the rod law's at g, in magnitude
+    (rms over the stations)}], "steady": the last SteadyRolling (at the returned
+    factors), "mesh"}.
     Raises ValueError for a scene the slice cannot take (not one source, a response
     time) and RuntimeError if the steady rolling or the fixed point is not found."""
     import jax.numpy as jnp
@@ -330,36 +359,57 @@ def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations
                          f"{source_arrays(scene).count}")
     slice_ = section_slice(scene, mesh)  # a bad mesh fails here, before any compute
     base = with_updates(scene, {"rod_model.section_law": "finite"})
+    if lag and not elastic:
+        raise ValueError("slice_viscosity: lag=True needs elastic=True (the lag turns the "
+                         "elastic couple that bending_elasticity scales)")
+    if not stations or not all(0.0 < float(x) < 1.0 for x in stations):
+        raise ValueError(f"slice_viscosity: stations {tuple(stations)!r} must be fractions "
+                         "of the rod's length strictly between 0 and 1, e.g. (0.5,)")
     f, g = float(scene.rod_model.bending_viscosity), float(scene.rod_model.bending_elasticity)
+    tau = float(scene.rod_model.elastic_lag)
     history = []
     for _ in range(max_iterations):
         sc = with_updates(base, {"rod_model.bending_viscosity": f,
-                                 "rod_model.bending_elasticity": g})
+                                 "rod_model.bending_elasticity": g,
+                                 "rod_model.elastic_lag": tau})
         # from rest each time: Newton from the previous factor's state stalled at a
         # residual of 2e-8 (light-angle, 1.0 -> 1.206)
-        st = solve_steady(sc, check_stability=False)
+        st = solve_steady(sc, check_stability=False)  # a lag by continuation
         if st.status == "not converged":
             raise RuntimeError(f"slice_viscosity: no steady rolling at bending_viscosity = "
-                               f"{f:.4g}, bending_elasticity = {g:.4g} "
-                               f"(residual {st.residual:.3g})")
+                               f"{f:.4g}, bending_elasticity = {g:.4g}, elastic_lag = "
+                               f"{tau:.4g} s (residual {st.residual:.3g})")
         p = rod.make_params(sc)
         t = steady_time(sc)
-        load, i = rod_section_load(sc, p, st.state, t)
-        m = roll_slice(slice_, load, steps_per_turn, turns)
-        mu = m["viscous_uniaxial"]
-        ratio = float(m["viscous"] @ mu / (mu @ mu))
-        m_rod = np.asarray(rod.section_resultants(
-            t, rod.to_scaled(jnp.asarray(st.state), p), p)["m_elastic"])[i, :2]
-        g_new = g * float(m["elastic"] @ m_rod / (m_rod @ m_rod)) if elastic else g
-        history.append({"factor": f, "elastic_factor": g, "velocity":
+        m_el = np.asarray(rod.section_resultants(
+            t, rod.to_scaled(jnp.asarray(st.state), p), p)["m_elastic"])[:, :2]
+        loads = [rod_section_load(sc, p, st.state, t, s) for s in stations]
+        rolled = [roll_slice(slice_, load, steps_per_turn, turns) for load, _ in loads]
+        mv, mu, me = (np.array([m[k] for m in rolled])
+                      for k in ("viscous", "viscous_uniaxial", "elastic"))  # (S, 2) each
+        mr = m_el[[i for _, i in loads]]
+        ratio, z = couple_factors(mv, mu, me, mr)
+        g_new, tau_new, turn = g, tau, 0.0
+        omega = float(np.mean([load.omega for load, _ in loads]))
+        if lag and omega != 0.0:  # (a section that does not spin has no lag)
+            turn = float(np.angle(z))
+            g_new = g * abs(z)
+            # omega tau_e = tan(phi): the turn at the stations' spin, a lag (tau_e >= 0)
+            tau_new = max(math.tan(math.atan(omega * tau) + turn) / omega, 0.0)
+        elif lag:
+            g_new = g * abs(z)
+        elif elastic:
+            g_new = g * z.real
+        history.append({"factor": f, "elastic_factor": g, "elastic_lag": tau, "velocity":
                         float(np.linalg.norm(st.velocity)), "spin": float(st.spin_rate),
-                        "ratio": ratio, "elastic_ratio": float(np.linalg.norm(m["elastic"])
-                                                               / np.linalg.norm(m_rod))})
+                        "ratio": ratio, "elastic_ratio": float(
+                            np.sqrt(np.sum(me**2) / np.sum(mr**2)))})
         if progress:
             progress(history[-1])
-        if abs(ratio - f) < tol and abs(g_new - g) < tol:
-            return {"factor": f, "elastic_factor": g, "iterations": history, "steady": st,
-                    "mesh": mesh}
-        f, g = ratio, g_new
+        if abs(ratio - f) < tol and abs(g_new - g) < tol and abs(turn) < tol:
+            return {"factor": f, "elastic_factor": g, "elastic_lag": tau,
+                    "iterations": history, "steady": st, "mesh": mesh}
+        f, g, tau = ratio, g_new, tau_new
+    settled = [(round(h["ratio"], 4), round(h["elastic_factor"], 4)) for h in history]
     raise RuntimeError(f"slice_viscosity: the factors did not settle in {max_iterations} "
-                       f"solves: {[(round(h['ratio'], 4), round(h['elastic_factor'], 4)) for h in history]}")
+                       f"solves: {settled}")
