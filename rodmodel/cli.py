@@ -128,7 +128,9 @@ def cmd_steady(args) -> int:
                       f"the 3D section's viscous / uniaxial couple {h['ratio']:.4f} "
                       f"(its elastic / the rod law's {h['elastic_ratio']:.4f})", flush=True)
 
-        print(f"{scene.name}: the 3D section's viscous couple (slice {args.section_viscosity}, "
+        what = ("couples" if args.section_elasticity or args.section_lag else
+                "viscous couple")
+        print(f"{scene.name}: the 3D section's {what} (slice {args.section_viscosity}, "
               "finite section law), to a fixed point ...", flush=True)
         try:
             viscosity = slice_viscosity(scene, args.section_viscosity, progress=report,
