@@ -16,7 +16,8 @@ couple may carry a factor f_b (`rod_model.bending_viscosity`, default 1: the uni
 law's), beta B diag(f_b, f_b, 1) dkappa/dt, for the 3D section's non-uniaxial viscous
 stress (validation.section.slice_viscosity); the bending part of the elastic couple
 likewise a factor g_b (`rod_model.bending_elasticity`), B diag(g_b, g_b, 1)
-(kappa - kappa*). With
+(kappa - kappa*), which a lag tau_e (`rod_model.elastic_lag`) may turn about the axis
+by atan(omega tau_e) at each node's spin (`lagged_couple`). With
 `rod_model.section_law = "finite"` the stretch and bending parts of S and B and the
 load-free strains (sigma*_3, kappa*) are instead the 3D model's multiplicative law
 reduced to each section (`stimulus.finite_section`): stiffer where the material is

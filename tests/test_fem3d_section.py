@@ -168,7 +168,6 @@ def test_the_rod_with_the_3d_sections_viscosity_rolls_as_the_3d_rod():
     from pathlib import Path
 
     from rodmodel.scene import builtin_scene, with_updates
-    from rodmodel.steady import solve_steady
     from validation.compare import same_state
     from validation.reference import load_points, reference_for
     from validation.section import slice_viscosity
