@@ -18,8 +18,9 @@ import numpy as np
 from rodmodel.measures import ground_coordinates, mass_centre
 from rodmodel.output import jsonable
 from rodmodel.scene import Scene
-from validation.section import (couple_factors, nearest_rotation, rod_section_load,
-                                roll_slice, section_slice, viscous_split_couple)
+from validation.section import (couple_factors, lag_time, nearest_rotation,
+                                rod_section_load, roll_slice, section_slice,
+                                viscous_split_couple)
 
 COMPARED = ("mean_velocity", "steady_velocity", "spin_rate", "heading_change",
             "radius_of_curvature")
@@ -317,7 +318,7 @@ def section_law_fit(moments: dict, spin: float) -> dict:
     phi = float(np.angle(z))
     turn_along = np.angle((e3[:, 0] + 1j * e3[:, 1]) / (er[:, 0] + 1j * er[:, 1]))
     return {"bending_viscosity": f, "bending_elasticity": abs(z), "turn_rad": phi,
-            "elastic_lag": math.tan(phi) / spin if spin else math.nan,
+            "elastic_lag": lag_time(phi, spin),
             "turn_along_rad": turn_along.tolist()}
 
 

@@ -294,6 +294,13 @@ def couple_factors(viscous, viscous_uniaxial, elastic, rod_elastic) -> tuple[flo
             complex(np.sum(np.conj(er) * e3) / np.sum(np.abs(er) ** 2)))
 
 
+def lag_time(turn: float, omega: float) -> float:
+    """The ``rod_model.elastic_lag`` tau_e (s) whose turn atan(omega tau_e)
+    (rodmodel.rod.lagged_couple) is ``turn`` (rad) at the spin omega (rad/s); nan
+    without spin."""
+    return math.tan(turn) / omega if omega else math.nan
+
+
 #: sections (fractions of the length) along half a mirror-symmetric rolling rod for
 #: `slice_viscosity`'s ``stations``: the middle, where the rod is most bent, to near the
 #: end, where the couples vanish (the 3D state's elastic couple turns from -5.3 deg in
@@ -357,14 +364,14 @@ def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations
         raise ValueError("slice_viscosity: the section slice needs exactly one stimulus "
                          f"source (it turns one light); the scene has "
                          f"{source_arrays(scene).count}")
-    slice_ = section_slice(scene, mesh)  # a bad mesh fails here, before any compute
-    base = with_updates(scene, {"rod_model.section_law": "finite"})
     if lag and not elastic:
         raise ValueError("slice_viscosity: lag=True needs elastic=True (the lag turns the "
                          "elastic couple that bending_elasticity scales)")
     if not stations or not all(0.0 < float(x) < 1.0 for x in stations):
         raise ValueError(f"slice_viscosity: stations {tuple(stations)!r} must be fractions "
                          "of the rod's length strictly between 0 and 1, e.g. (0.5,)")
+    slice_ = section_slice(scene, mesh)  # a bad mesh fails here, before any compute
+    base = with_updates(scene, {"rod_model.section_law": "finite"})
     f, g = float(scene.rod_model.bending_viscosity), float(scene.rod_model.bending_elasticity)
     tau = float(scene.rod_model.elastic_lag)
     history = []
@@ -389,17 +396,14 @@ def slice_viscosity(scene, mesh: str = "24x3", tol: float = 2e-3, max_iterations
                       for k in ("viscous", "viscous_uniaxial", "elastic"))  # (S, 2) each
         mr = m_el[[i for _, i in loads]]
         ratio, z = couple_factors(mv, mu, me, mr)
-        g_new, tau_new, turn = g, tau, 0.0
+        # with the lag the direction is fitted too, so g takes the whole scale
+        g_new = g * (abs(z) if lag else z.real) if elastic else g
+        tau_new, turn = tau, 0.0
         omega = float(np.mean([load.omega for load, _ in loads]))
         if lag and omega != 0.0:  # (a section that does not spin has no lag)
             turn = float(np.angle(z))
-            g_new = g * abs(z)
-            # omega tau_e = tan(phi): the turn at the stations' spin, a lag (tau_e >= 0)
-            tau_new = max(math.tan(math.atan(omega * tau) + turn) / omega, 0.0)
-        elif lag:
-            g_new = g * abs(z)
-        elif elastic:
-            g_new = g * z.real
+            # the turn at the stations' spin added to the current one; a lag, tau_e >= 0
+            tau_new = max(lag_time(math.atan(omega * tau) + turn, omega), 0.0)
         history.append({"factor": f, "elastic_factor": g, "elastic_lag": tau, "velocity":
                         float(np.linalg.norm(st.velocity)), "spin": float(st.spin_rate),
                         "ratio": ratio, "elastic_ratio": float(
