@@ -417,7 +417,8 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
     another 3D run of the same rod on any mesh (:func:`transfer_state`; ignored
     when resuming).  The summary then names it (``started_from``) and its
     figures cover the part simulated here."""
-    from rodmodel.measures import loading_events, rolling_measures, steady_change
+    from rodmodel.measures import (loading_events, progress_note, rolling_measures,
+                                   steady_change)
 
     from .dynamics import ConvergenceError, DynState, GeneralizedAlpha, Integrator
     from .mesh import resolution_string, resolve_mesh
@@ -492,7 +493,8 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=run.duration, unit="sim s", initial=state.t,
-                   bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} sim s [{elapsed}<{remaining}]")
+                   bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} sim s "
+                   "[{elapsed}<{remaining}{postfix}]")
     status, message = "completed", ""
     for k in range(k0, n_out):
         t_target = min(run.duration, (k + 1) * dt_out)
@@ -514,6 +516,7 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
         if writer is not None and (k + 1) % int(st["field_every"]) == 0:
             writer.write(state, k + 1)
         if bar is not None:
+            bar.set_postfix_str(progress_note(rec_t, rec_x, scene), refresh=False)
             bar.update(state.t - bar.n)
         if ck is not None and ((k + 1) % int(st["checkpoint_every"]) == 0):
             _checkpoint(ck, state, k + 1, ctrl.dt, rec_t, rec_x, rec_spin, rec_ke, rec_pw, writer,

@@ -150,6 +150,25 @@ def window_speeds(t, x, scene, n: int = 4) -> list:
     return speeds
 
 
+def progress_note(t, x, scene: Scene) -> str:
+    """What a progress bar shows of a running rolling: the CM ground speed over the
+    last half-window and, once two windows are recorded, the steady test's change
+    against its tolerance, e.g. "v 1.819 mm/s, change 0.8% (steady < 0.3%)".
+    t (n,) s and x (n, M, 3) m, the records so far; only the last two windows are read
+    (a long run's records grow)."""
+    t = np.asarray(t)
+    if len(t) < 2:
+        return ""
+    keep = t >= t[-1] - 2 * scene.run.steady_window - 1e-9
+    t, x = t[keep], np.asarray(x)[keep]
+    v = window_speeds(t, x, scene, n=1)[0]
+    note = "" if not math.isfinite(v) else f"v {1e3 * v:.4g} mm/s"
+    change = steady_change(t, x, scene) if scene.run.stop_when_steady else math.inf
+    if math.isfinite(change):
+        note += f", change {100 * change:.2g}% (steady < {100 * scene.run.steady_tolerance:.2g}%)"
+    return note
+
+
 def energy_scale(scene: Scene, mass: float | None = None) -> float:
     """Largest energy the scene can plausibly hold (J): weight over the length, the
     bending energy of the strongest eigen-curvature, and the pushes' kinetic energy.

@@ -155,7 +155,8 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
 
     from . import rod
     from .integrate import describe_failure, make_chunk
-    from .measures import energy_scale, loading_events, rolling_measures, steady_change
+    from .measures import (energy_scale, loading_events, progress_note, rolling_measures,
+                           steady_change)
 
     params = [rod.make_params(s) for s in scenes]
     _check_same_structure(scenes, params)
@@ -235,6 +236,10 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
                     stop[b] = n_rec - 1
                     status[b], message[b] = "steady", f"velocity steady at t = {ts[-1]:.4g} s"
         if bar:
+            if B == 1:  # a batch's members roll at their own speeds
+                m = int(2 * run.steady_window / dt_out) + 2  # the records progress_note reads
+                bar.set_postfix_str(progress_note(ts[-m:], [r[0, :, :3] for r in traj[-m:]],
+                                                  scenes[0]), refresh=False)
             bar.update(min(run.duration, ts[-1]) - bar.n)
         if np.all(stop >= 0):
             break
@@ -320,4 +325,4 @@ def _progress(enabled: bool, total: float):
     from tqdm import tqdm
 
     return tqdm(total=total, unit="sim s", bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} "
-                "sim s [{elapsed}<{remaining}]")
+                "sim s [{elapsed}<{remaining}{postfix}]")

@@ -14,8 +14,10 @@ def test_every_stored_point_loads_with_its_provenance():
     points = load_points()
     assert points, f"{DEFAULT_PATH} holds no points"
     for p in points:
-        assert p.steady_velocity > 0 and p.hex > 0
-        assert p.date and p.command
+        # an unstable point (its 3D rod ran away) gives no velocity and says so
+        assert (p.steady_velocity > 0) if not p.unstable else (
+            math.isnan(p.velocity) and not p.settled and "runs away" in p.label())
+        assert p.hex > 0 and p.date and p.command
         assert p.mesh in p.label()
 
 
@@ -72,6 +74,13 @@ def test_reference_for_takes_the_finest_settled_run_of_a_point():
     ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\n'
      'steady_velocity = "1 mm/s"\nextrapolated_velocity = "-1 mm/s"\nsettled = true\n'
      'mesh_converged = false\ndate = "d"\ncommand = "c"', "extrapolated_velocity"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\nunstable = true\n'
+     'steady_velocity = "1 mm/s"\nsettled = false\nmesh_converged = false\ndate = "d"\n'
+     'command = "c"', "unstable point has no steady"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\nunstable = "yes"\n'
+     'settled = false\nmesh_converged = false\ndate = "d"\ncommand = "c"', "unstable"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\n'
+     'settled = false\nmesh_converged = false\ndate = "d"\ncommand = "c"', "steady_velocity"),
 ])
 def test_a_bad_point_is_refused_by_field(tmp_path, text, field):
     path = tmp_path / "ref.toml"
@@ -242,3 +251,22 @@ def test_the_rod_models_finite_section_law_in_the_3d_rolling_state():
     assert d["spin_rate"]["rod"] == pytest.approx(d["spin_rate"]["3D"], rel=2e-3)
     assert d["power"]["rod"]["stimulus"] == pytest.approx(d["power"]["3D"]["stimulus"], rel=5e-2)
     assert d["rms"]["rod viscous"] == pytest.approx(d["rms"]["3D viscous uniaxial"], rel=6e-2)
+
+
+def test_the_report_says_where_the_3d_rod_runs_away():
+    """A stored unstable point (90 deg: the 3D rod self-starts from rest) gives the
+    report no velocity to compare but a verdict on whether the rod model runs away too."""
+    from validation.report import markdown
+
+    ref = reference_for(with_updates(builtin_scene("light-angle"), {"light.angle": "90 deg"}))
+    assert ref is not None and ref.unstable
+    row = {"light.angle": 90.0, "unit": "deg", "rod_steady_velocity": 0.3,
+           "rod_refined_steady_velocity": 0.3, "rod_numerical_error": 0.0,
+           "fem3d_steady_velocity": ref.velocity, "rod_vs_fem3d": math.nan,
+           "fem3d_source": ref.label(), "fem3d_unstable": True, "rod_status": "completed"}
+    case = {"figure": "fig11", "scene": "light-angle", "key": "light.angle", "paper": "p",
+            "targeted": True, "fem3d_mesh": None, "rows": [row]}
+    text = markdown([case], quick=False)
+    assert "| runs away |" in text and "3D unstable (runs away); the rod too: agree" in text
+    text = markdown([dict(case, rows=[dict(row, rod_status="steady-state")])], quick=False)
+    assert "rod steady: the models disagree" in text

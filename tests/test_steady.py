@@ -113,6 +113,26 @@ def test_window_speeds_resolve_a_change_within_the_steady_windows():
     assert np.allclose(got, [1e-3, 1e-3, 2e-3, 2e-3], rtol=1e-9)
 
 
+
+def test_progress_note_reads_the_last_windows():
+    """rodmodel.measures.progress_note (both models' progress bars): the same path
+    reads 2 mm/s over the last half-window and the steady test's change between the
+    last two 0.5 s windows (1 then 2 mm/s), (2 - 1) / 2 = 50%, the same as
+    steady_change; before two windows, the speed alone."""
+    from rodmodel.measures import progress_note, steady_change
+    from rodmodel.scene import load_scene
+
+    scene = load_scene("light-angle")
+    t = np.linspace(0.0, 2.0, 201)
+    y = np.where(t < 1.5, 1e-3 * t, 1.5e-3 + 2e-3 * (t - 1.5))
+    x = np.zeros((t.size, 3, 3))
+    x[:, :, 1] = y[:, None]
+    x[:, :, 0] = np.array([-1e-3, 0.0, 1e-3])
+    assert steady_change(t, x, scene) == pytest.approx(0.5, rel=1e-9)
+    assert progress_note(t, x, scene) == "v 2 mm/s, change 50% (steady < 1%)"
+    assert progress_note(t[:60], x[:60], scene) == "v 1 mm/s"
+    assert progress_note(t[:1], x[:1], scene) == ""
+
 def test_local_curvature_of_a_helix_is_its_closed_form():
     """rodmodel.measures.local_curvature (validation.compare.steady_shapes) on a
     helix of radius a and pitch 2 pi b: kappa = a / (a^2 + b^2) everywhere, to the

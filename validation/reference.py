@@ -7,7 +7,10 @@ steady velocity, whether it settled and whether it is mesh-converged, date and
 command) and matches them to its cases by the physics of the scene (rod,
 damping, ground, stimulus, pushes; not the numerical settings). Where several
 meshes were run for one point, the settled run with the most elements is the
-reference (a finer run caught before it settled is listed, not used).
+reference (a finer run caught before it settled is listed, not used). A point whose
+3D rod does not settle at all but runs away from the state the scene starts in is
+stored with ``unstable = true`` and no velocity: the report then says so instead of
+comparing a speed.
 """
 
 from __future__ import annotations
@@ -25,19 +28,20 @@ __all__ = ["ReferencePoint", "load_points", "same_physics", "same_3d_law", "refe
            "DEFAULT_PATH"]
 
 DEFAULT_PATH = Path(__file__).with_name("reference_3d.toml")
-_OPTIONAL = {"note", "extrapolated_velocity"}
+_OPTIONAL = {"note", "extrapolated_velocity", "unstable"}
 
 #: the parts of a scene that set its physics (the rest is numerics and output)
 PHYSICS = ("rod", "damping", "ground", "stimulus", "push")
 
 _KEYS = {"scene", "set", "mesh", "hex", "steady_velocity", "settled", "mesh_converged",
-         "date", "command", "note", "extrapolated_velocity"}
+         "date", "command", "note", "extrapolated_velocity", "unstable"}
 
 
 @dataclass(frozen=True)
 class ReferencePoint:
-    """One 3D run: ``steady_velocity`` in m/s, ``scene`` the built-in scene with the
-    run's ``updates`` applied."""
+    """One 3D run: ``steady_velocity`` in m/s (nan for an ``unstable`` point, whose
+    3D rod ran away instead of settling), ``scene`` the built-in scene with the run's
+    ``updates`` applied."""
 
     scene: Scene
     updates: dict = field(hash=False)
@@ -51,6 +55,7 @@ class ReferencePoint:
     note: str
     # the mesh limit extrapolated from this and coarser settled levels (m/s; nan: none)
     extrapolated_velocity: float = math.nan
+    unstable: bool = False
 
     @property
     def velocity(self) -> float:
@@ -61,6 +66,8 @@ class ReferencePoint:
 
     def label(self) -> str:
         """How the report names the value's source, e.g. 'medium, settled'."""
+        if self.unstable:
+            return f"{self.mesh} ({self.hex} hex), unstable: runs away"
         state = "settled" if self.settled else "not settled"
         conv = "mesh-converged" if self.mesh_converged else "not mesh-converged"
         extra = (f"; mesh limit extrapolated from {1e3 * self.steady_velocity:.4g} mm/s "
@@ -72,9 +79,17 @@ def _point(d: dict, where: str) -> ReferencePoint:
     unknown = sorted(set(d) - _KEYS)
     if unknown:
         raise SceneError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(_KEYS)}")
-    missing = sorted(_KEYS - set(d) - _OPTIONAL)
+    unstable = d.get("unstable", False)
+    if not isinstance(unstable, bool):
+        raise SceneError(f"{where}.unstable: true or false, got {unstable!r}")
+    # an unstable point has no steady velocity to give
+    missing = sorted(_KEYS - set(d) - _OPTIONAL - ({"steady_velocity"} if unstable else set()))
     if missing:
         raise SceneError(f"{where}: missing {missing}")
+    if unstable and ("steady_velocity" in d or "extrapolated_velocity" in d or d["settled"]
+                     or d["mesh_converged"]):
+        raise SceneError(f"{where}: an unstable point has no steady or extrapolated velocity "
+                         "and is neither settled nor mesh-converged; say what it did in `note`")
     from fem3d.mesh import resolve_mesh
 
     scene = with_updates(builtin_scene(d["scene"]), dict(d["set"]))
@@ -82,8 +97,8 @@ def _point(d: dict, where: str) -> ReferencePoint:
         resolve_mesh(d["mesh"], scene.rod.length, scene.rod.radius)
     except ValueError as err:
         raise SceneError(f"{where}.mesh: {err}") from None
-    v = to_si(d["steady_velocity"], "m/s", f"{where}.steady_velocity")
-    if not v > 0:
+    v = math.nan if unstable else to_si(d["steady_velocity"], "m/s", f"{where}.steady_velocity")
+    if not (unstable or v > 0):
         raise SceneError(f"{where}.steady_velocity: must be > 0, got {d['steady_velocity']!r}")
     for key in ("settled", "mesh_converged"):
         if not isinstance(d[key], bool):
@@ -96,7 +111,7 @@ def _point(d: dict, where: str) -> ReferencePoint:
                              f"{d['extrapolated_velocity']!r}")
     return ReferencePoint(scene, dict(d["set"]), str(d["mesh"]), int(d["hex"]), v,
                           d["settled"], d["mesh_converged"], str(d["date"]),
-                          str(d["command"]), str(d.get("note", "")), extra)
+                          str(d["command"]), str(d.get("note", "")), extra, unstable)
 
 
 def load_points(path: Path | str = DEFAULT_PATH) -> list[ReferencePoint]:

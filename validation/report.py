@@ -93,7 +93,7 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
         for s in scenes:
             r = simulate_fem(with_updates(s, {"fem3d.mesh": fem_mesh}), progress=progress)
             fem.append((r.measures.get("steady_velocity", math.nan),
-                        f"{fem_mesh}, run here ({r.status})"))
+                        f"{fem_mesh}, run here ({r.status})", False))
     else:
         from .reference import load_points, reference_for
 
@@ -101,13 +101,13 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
         fem = []
         for s in scenes:
             ref = reference_for(s, points)
-            fem.append((ref.velocity, f"{ref.label()}, stored {ref.date}")
-                       if ref else (math.nan, ""))
+            fem.append((ref.velocity, f"{ref.label()}, stored {ref.date}", ref.unstable)
+                       if ref else (math.nan, "", False))
     solved = {} if solved is None else solved
     rows = []
     for i, value in enumerate(axis.values):
         v, vf = float(base["steady_velocity"][i]), float(fine["steady_velocity"][i])
-        v3, source = fem[i]
+        v3, source, unstable = fem[i]
         f_sv = g_sv = tau_sv = v_sv = math.nan
         if section_mesh and not quick and math.isfinite(v3):
             from rodmodel.scene import scene_to_toml
@@ -139,6 +139,7 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
                 float(base["rolling_direction_angle"][i])),
             "fem3d_steady_velocity": v3,
             "fem3d_source": source,
+            "fem3d_unstable": unstable,  # the 3D rod ran away: no velocity to compare
             "rod_vs_fem3d": relative_difference(v, v3),
             "section_viscosity": f_sv,
             "section_elasticity": g_sv,
@@ -185,7 +186,11 @@ def markdown(cases: list[dict], quick: bool) -> str:
                   "|---|---|---|---|---|---|---|---|---|---|"]
         for r in c["rows"]:
             d = r["rod_vs_fem3d"]
-            if not math.isfinite(d):
+            steady = r["rod_status"] in ("steady", "steady-state")
+            if r.get("fem3d_unstable"):
+                verdict = "3D unstable (runs away); " + (
+                    "rod steady: the models disagree" if steady else "the rod too: agree")
+            elif not math.isfinite(d):
                 verdict = "3D not run" if c["targeted"] else "trend only"
             elif not c["targeted"]:
                 verdict = "trend only"
@@ -199,7 +204,7 @@ def markdown(cases: list[dict], quick: bool) -> str:
                     verdict += " (3D not mesh-converged)"
             # a simulated point that is not steady reports its last window's velocity
             # (a solved steady state, "steady-state", is steady by construction)
-            if r["rod_status"] not in ("steady", "steady-state"):
+            if not steady:
                 verdict += f"; rod {r['rod_status']}, not steady"
             f_sv = r.get("section_viscosity", math.nan)
             sv = "—" if not math.isfinite(f_sv) else (
@@ -209,7 +214,8 @@ def markdown(cases: list[dict], quick: bool) -> str:
             lines.append(f"| {r[key]:.4g} | {_mm(r['rod_steady_velocity'])} | "
                          f"{_mm(r['rod_refined_steady_velocity'])} | "
                          f"{_pct(r['rod_numerical_error'])} | "
-                         f"{_mm(r['fem3d_steady_velocity'])} | {_pct(d)} | {sv} | "
+                         f"{'runs away' if r.get('fem3d_unstable') else _mm(r['fem3d_steady_velocity'])}"
+                         f" | {_pct(d)} | {sv} | "
                          f"{_pct(r.get('rod_section_viscosity_vs_fem3d', math.nan))} | {verdict} | "
                          f"{r['fem3d_source'] or '—'} |")
         lines += ["", f"![{c['figure']}]({c['figure']}.png)", ""]
