@@ -154,13 +154,13 @@ def progress_note(t, x, scene: Scene) -> str:
     """What a progress bar shows of a running rolling: the CM ground speed over the
     last half-window and, once two windows are recorded, the steady test's change
     against its tolerance, e.g. "v 1.819 mm/s, change 0.8% (steady < 0.3%)".
-    t (n,) s and x (n, M, 3) m, the records so far; only the last two windows are read
-    (a long run's records grow)."""
+    t (n,) s and x (n, M, 3) m (arrays or lists of records), the records so far; only
+    the last two windows of x are converted (a long run's records grow)."""
     t = np.asarray(t)
     if len(t) < 2:
         return ""
-    keep = t >= t[-1] - 2 * scene.run.steady_window - 1e-9
-    t, x = t[keep], np.asarray(x)[keep]
+    start = int(np.searchsorted(t, t[-1] - 2 * scene.run.steady_window - 1e-9))
+    t, x = t[start:], np.asarray(x[start:])
     v = window_speeds(t, x, scene, n=1)[0]
     note = "" if not math.isfinite(v) else f"v {1e3 * v:.4g} mm/s"
     change = steady_change(t, x, scene) if scene.run.stop_when_steady else math.inf

@@ -237,9 +237,8 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
                     status[b], message[b] = "steady", f"velocity steady at t = {ts[-1]:.4g} s"
         if bar:
             if B == 1:  # a batch's members roll at their own speeds
-                m = int(2 * run.steady_window / dt_out) + 2  # the records progress_note reads
-                bar.set_postfix_str(progress_note(ts[-m:], [r[0, :, :3] for r in traj[-m:]],
-                                                  scenes[0]), refresh=False)
+                bar.set_postfix_str(progress_note(ts, [r[0, :, :3] for r in traj], scenes[0]),
+                                    refresh=False)
             bar.update(min(run.duration, ts[-1]) - bar.n)
         if np.all(stop >= 0):
             break

@@ -130,6 +130,7 @@ def test_progress_note_reads_the_last_windows():
     x[:, :, 0] = np.array([-1e-3, 0.0, 1e-3])
     assert steady_change(t, x, scene) == pytest.approx(0.5, rel=1e-9)
     assert progress_note(t, x, scene) == "v 2 mm/s, change 50% (steady < 1%)"
+    assert progress_note(list(t), list(x), scene) == progress_note(t, x, scene)  # 3D's lists
     assert progress_note(t[:60], x[:60], scene) == "v 1 mm/s"
     assert progress_note(t[:1], x[:1], scene) == ""
 
