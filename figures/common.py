@@ -12,6 +12,8 @@ from rodmodel.scene import builtin_scene, with_updates
 # reduced settings for the test suite: few elements, short runs (shapes only, not values)
 QUICK = {"rod_model.n_elements": 8, "run.duration": "0.1 s", "run.stop_when_steady": False,
          "run.output_interval": "0.02 s"}
+# and for a quick 3D snapshot: a 3D step on a small mesh costs ~0.3 s, 0.1 s ~200 steps
+QUICK_FEM3D = {"run.duration": "0.02 s", "run.output_interval": "0.005 s"}
 
 
 def map_method(quick: bool) -> str:
@@ -57,14 +59,50 @@ def velocity_curve(name: str, scene_name: str, vary: str, xlabel: str, out: Path
     ds = run_map(s, [axis], method=map_method(quick))
     x = np.asarray(ds[axis.key]) if x_of is None else x_of(ds)
     v = np.asarray(ds["steady_velocity"]) * 1e3
+    refs = stored_3d_points(s, axis)
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    ax.plot(x, v, "o-", label="stimroll rod model")
+    # a point that did not settle (it runs away, e.g. at 90 deg) reports its last
+    # window's speed: drawn apart, at the top edge, so it does not set the scale (quick
+    # runs stop before any point settles: all drawn as the curve)
+    settled = np.isin(np.asarray(ds["status"]), ("steady", "steady-state")) | quick
+    ax.plot(x[settled], v[settled], "o-", label="stimroll rod model")
+    steady = [(xi, 1e3 * r.velocity) for xi, r in zip(x, refs) if r and not r.unstable]
+    if steady:
+        ax.plot(*zip(*steady), "s", ms=8, mfc="none", mew=1.5, color="k",
+                label="stimroll 3D (fem3d): mesh limit or finest settled mesh")
+    away = [xi for xi, r in zip(x, refs) if r and r.unstable]
+    if away:
+        ax.plot(away, [0.0] * len(away), "^", ms=9, mfc="none", mew=1.5, color="k",
+                label="stimroll 3D: runs away from rest (no steady speed)")
     for i, (px, pv, lab) in enumerate(paper_points):
         ax.plot([px], [pv], "r*", ms=12, label=lab if i == 0 else None)
+    if not settled.all():
+        top = ax.get_ylim()[1]
+        ax.plot(x[~settled], [top] * int((~settled).sum()), "o", mfc="none", color="C0",
+                clip_on=False, label="rod model, not steady by the run's end")
+        for xi, vi in zip(x[~settled], v[~settled]):
+            ax.annotate(f"{vi:.3g} mm/s", (xi, top), textcoords="offset points",
+                        xytext=(-4, -12), ha="right", fontsize=7, color="C0")
+        ax.set_ylim(top=top)
     path = _finish_velocity_plot(plt, fig, ax, name, xlabel, quick, paper_note, out)
-    ds.to_dataframe().to_csv(out / f"{name}.csv")
+    table = ds.to_dataframe()
+    # the stored 3D point of each value (m/s; nan: none stored, or its 3D rod runs away)
+    table["fem3d_reference_velocity"] = [r.velocity if r else np.nan for r in refs]
+    table["fem3d_reference"] = [r.label() if r else "" for r in refs]
+    table.to_csv(out / f"{name}.csv")
     return path
+
+
+def stored_3d_points(s, axis) -> list:
+    """The stored 3D reference point (validation/reference_3d.toml) of each value of
+    the axis, or None: what the curves mark beside the rod model. Hours of 3D per
+    point, so the figures read them instead of running fem3d."""
+    from validation.reference import load_points, reference_for
+
+    points = load_points()
+    return [reference_for(with_updates(s, {axis.key: axis.setting(v)}), points)
+            for v in axis.values]
 
 
 def _finish_velocity_plot(plt, fig, ax, name, xlabel, quick, note, out: Path) -> Path:
@@ -103,21 +141,40 @@ def curvature_curves(name: str, scene_name: str, diameters_mm, amplitudes, out: 
 
 
 def snapshots(name: str, scene_name: str, out: Path, quick: bool = False,
-              title: str = "") -> Path:
-    """Rod-model snapshots of a scene: ground-plane view and side view over time
-    (the paper's Figs. 3-8 show 3D FE snapshots; fem3d will add those)."""
+              title: str = "", fem3d: str | None = None) -> Path:
+    """Snapshots of a scene over time: ground-plane view and end-on view of the rod
+    model's centreline (solid) and, with ``fem3d`` a mesh (preset or AROUNDxRINGSxLAYERS),
+    of the 3D model's on the same scene (dashed, same colour at the same time; the
+    paper's Figs. 3-8 are 3D snapshots). A 3D run costs minutes to hours (README,
+    "fem3d"): the figures run it only when asked (`stimroll figures --fem3d MESH`)."""
     from rodmodel.measures import ground_coordinates
     from rodmodel.simulation import simulate
 
-    r = simulate(scene(scene_name, quick))
+    s = scene(scene_name, quick)
+    runs = [("rod model", simulate(s), "-", 2.0)]
+    if fem3d is not None:
+        from fem3d.simulate import simulate as simulate_fem
+
+        s3 = with_updates(s, {"fem3d.mesh": fem3d, **(QUICK_FEM3D if quick else {})})
+        r3 = simulate_fem(s3, progress=not quick)
+        if r3.status == "failed":
+            raise RuntimeError(f"{name}: the 3D run on {fem3d!r} failed: {r3.message}")
+        runs.append((f"3D ({fem3d})", r3, "--", 1.5))
+    # common times: within every run (a run may stop early once steady)
+    t_end = min(r.t[-1] for _, r, _, _ in runs)
+    times = np.linspace(0.0, t_end, 8 if len(runs[0][1].t) >= 8 else len(runs[0][1].t))
     plt = _plt()
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    n = min(8, len(r.t))
-    for k, i in enumerate(np.linspace(0, len(r.t) - 1, n).astype(int)):
-        c = plt.cm.viridis(k / max(n - 1, 1))
-        g = ground_coordinates(r.x[i], r.scene) * 1e3
-        ax[0].plot(g[:, 1], g[:, 0], color=c, lw=2, label=f"t = {r.t[i]:.2f} s")
-        ax[1].plot(r.x[i][:, 1] * 1e3, r.x[i][:, 2] * 1e3, color=c, lw=1)
+    for k, tk in enumerate(times):
+        c = plt.cm.viridis(k / max(len(times) - 1, 1))
+        for j, (model, r, ls, lw) in enumerate(runs):
+            i = int(np.argmin(np.abs(r.t - tk)))
+            g = ground_coordinates(r.x[i], r.scene) * 1e3
+            label = f"t = {r.t[i]:.2f} s" if j == 0 else None
+            ax[0].plot(g[:, 1], g[:, 0], ls, color=c, lw=lw, label=label)
+            ax[1].plot(r.x[i][:, 1] * 1e3, r.x[i][:, 2] * 1e3, ls, color=c, lw=lw / 2)
+    for model, _, ls, lw in runs if len(runs) > 1 else ():  # which line is which model
+        ax[1].plot([], [], ls, color="0.3", lw=lw, label=model)
     ax[0].set_xlabel("y (mm)")
     ax[0].set_ylabel("x (mm)")
     ax[0].set_aspect("equal", adjustable="datalim")
@@ -125,6 +182,8 @@ def snapshots(name: str, scene_name: str, out: Path, quick: bool = False,
     ax[0].legend(fontsize=7)
     ax[1].set_xlabel("y (mm)")
     ax[1].set_ylabel("height z (mm)")
-    ax[1].set_title("end-on view")
+    ax[1].set_title("end-on view" + ("" if len(runs) > 1 else " (rod model)"))
+    if len(runs) > 1:
+        ax[1].legend(fontsize=7)
     fig.suptitle(f"{name}: {title}" + (" (quick settings)" if quick else ""), fontsize=10)
     return _save(plt, fig, out, name)

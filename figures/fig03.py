@@ -5,8 +5,8 @@ from pathlib import Path
 from figures.common import snapshots
 
 
-def make(out=Path("figures/out"), quick=False):
-    return snapshots("fig03", "fig3-static-bend", Path(out), quick=quick, title="light at 45 deg bends the rod toward the light (paper Fig. 3)")
+def make(out=Path("figures/out"), quick=False, fem3d=None):
+    return snapshots("fig03", "fig3-static-bend", Path(out), quick=quick, fem3d=fem3d, title="light at 45 deg bends the rod toward the light (paper Fig. 3)")
 
 
 if __name__ == "__main__":

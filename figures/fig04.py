@@ -5,8 +5,8 @@ from pathlib import Path
 from figures.common import snapshots
 
 
-def make(out=Path("figures/out"), quick=False):
-    return snapshots("fig04", "phototropic-flat", Path(out), quick=quick, title="rolls toward the light, concave side first (paper Fig. 4)")
+def make(out=Path("figures/out"), quick=False, fem3d=None):
+    return snapshots("fig04", "phototropic-flat", Path(out), quick=quick, fem3d=fem3d, title="rolls toward the light, concave side first (paper Fig. 4)")
 
 
 if __name__ == "__main__":

@@ -5,8 +5,8 @@ from pathlib import Path
 from figures.common import snapshots
 
 
-def make(out=Path("figures/out"), quick=False):
-    return snapshots("fig05", "phototropic-incline", Path(out), quick=quick, title="climbs a 5 deg slope toward the light (paper Fig. 5)")
+def make(out=Path("figures/out"), quick=False, fem3d=None):
+    return snapshots("fig05", "phototropic-incline", Path(out), quick=quick, fem3d=fem3d, title="climbs a 5 deg slope toward the light (paper Fig. 5)")
 
 
 if __name__ == "__main__":

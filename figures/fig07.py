@@ -5,8 +5,8 @@ from pathlib import Path
 from figures.common import snapshots
 
 
-def make(out=Path("figures/out"), quick=False):
-    return snapshots("fig07", "heat-push", Path(out), quick=quick, title="heat from below arches it; after a push it rolls to its convex side (paper Fig. 7)")
+def make(out=Path("figures/out"), quick=False, fem3d=None):
+    return snapshots("fig07", "heat-push", Path(out), quick=quick, fem3d=fem3d, title="heat from below arches it; after a push it rolls to its convex side (paper Fig. 7)")
 
 
 if __name__ == "__main__":

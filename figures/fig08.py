@@ -5,8 +5,8 @@ from pathlib import Path
 from figures.common import snapshots
 
 
-def make(out=Path("figures/out"), quick=False):
-    return snapshots("fig08", "backward-rolling", Path(out), quick=quick, title="heat, then light from the right: slows, reverses (paper Fig. 8)")
+def make(out=Path("figures/out"), quick=False, fem3d=None):
+    return snapshots("fig08", "backward-rolling", Path(out), quick=quick, fem3d=fem3d, title="heat, then light from the right: slows, reverses (paper Fig. 8)")
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@
     stimroll run NAME|FILE [--out DIR] [--set key=value ...] [--quiet]
     stimroll steady NAME|FILE [--set ...]  steady rolling as a relative equilibrium
     stimroll map NAME|FILE --vary KEY=START:STOP:COUNT [--vary ...] [--method steady|simulate]
-    stimroll figures [fig11 ...] [--quick]  regenerate the paper's figures
+    stimroll figures [fig11 ...] [--quick] [--fem3d MESH]  regenerate the paper's figures
     stimroll fem NAME|FILE ...           the 3D reference (fem3d)
     stimroll compare NAME|FILE ...       both models on the same scene
     stimroll validate [fig11 ...] [--fem-mesh PRESET] [--quick]  the validation report
@@ -182,15 +182,20 @@ def cmd_steady(args) -> int:
 
 def cmd_figures(args) -> int:
     _enable_compilation_cache()
-    from figures import FIGURES, make
+    from figures import FIGURES, SNAPSHOTS, check_fem3d, make
 
-    names = args.names or sorted(FIGURES)
+    names = args.names or (list(SNAPSHOTS) if args.fem3d else sorted(FIGURES))
     unknown = [n for n in names if n not in FIGURES]
     if unknown:
         raise SceneError(f"figures: unknown {unknown}; figures: {sorted(FIGURES)}")
+    for name in names:  # before any compute
+        try:
+            check_fem3d(name, args.fem3d)
+        except ValueError as err:
+            raise SceneError(str(err)) from None
     out = Path(args.out or "figures/out")
     for name in names:
-        print(f"{name}: {make(name, out, quick=args.quick)}", flush=True)
+        print(f"{name}: {make(name, out, quick=args.quick, fem3d=args.fem3d)}", flush=True)
     return 0
 
 
@@ -249,6 +254,10 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("names", nargs="*", help="fig03 ... fig13 (default: all)")
     fig.add_argument("--quick", action="store_true", help="reduced settings (seconds)")
     fig.add_argument("--out", help="output folder (default figures/out)")
+    fig.add_argument("--fem3d", metavar="MESH",
+                     help="also run the 3D model on this mesh (preset or AROUNDxRINGSxLAYERS) "
+                     "for the snapshot figures fig03-fig08, drawn beside the rod model "
+                     "(minutes to hours each; default: all six)")
     fig.set_defaults(fn=cmd_figures)
     val = sub.add_parser("validate", help="validation report: the rod model on Figs. 9-13, "
                          "refined, and against fem3d")
