@@ -117,7 +117,7 @@ def test_validate_writes_the_report(capsys, tmp_path):
     out = tmp_path / "v"
     assert main(["validate", "fig11", "--quick", "--out", str(out), "--quiet"]) == 0
     text = (out / "report.md").read_text()
-    assert "## fig11" in text and "3D not run" in text and "numerical error" in text
+    assert "## fig11" in text and "numerical error" in text
     cases = json.loads((out / "report.json").read_text())
     rows = cases[0]["rows"]
     assert [r["light.angle"] for r in rows] == [45.0, 60.0]
@@ -125,14 +125,17 @@ def test_validate_writes_the_report(capsys, tmp_path):
     # toward the light (from +y, the ground's e_y)
     assert all(abs(r["rod_rolling_direction_deg"] - 90.0) < 1.0 for r in rows)
     assert all(r["rod_status"] == "steady-state" for r in rows)
-    # 45 deg has no stored 3D run; 60 deg takes the stored run on the finest mesh
+    # each row takes the stored 3D run of its own scene (validation.reference): the mesh
+    # limit where there is one (60 deg), else the finest settled run (45 deg, coarse)
     from validation.reference import reference_for
-    from rodmodel.scene import builtin_scene
+    from rodmodel.scene import builtin_scene, with_updates
 
-    ref = reference_for(builtin_scene("light-angle"))
-    assert rows[0]["fem3d_source"] == "" and str(rows[0]["fem3d_steady_velocity"]) == "nan"
-    assert rows[1]["fem3d_steady_velocity"] == ref.velocity  # the mesh limit where stored
-    assert ref.mesh in rows[1]["fem3d_source"] and "stored" in rows[1]["fem3d_source"]
-    assert rows[1]["rod_vs_fem3d"] == pytest.approx(
-        rows[1]["rod_steady_velocity"] / ref.velocity - 1.0)
+    for r in rows:
+        ref = reference_for(with_updates(builtin_scene("light-angle"),
+                                         {"light.angle": f"{r['light.angle']} deg"}))
+        assert r["fem3d_steady_velocity"] == ref.velocity
+        assert ref.mesh in r["fem3d_source"] and "stored" in r["fem3d_source"]
+        assert r["rod_vs_fem3d"] == pytest.approx(r["rod_steady_velocity"] / ref.velocity - 1.0)
+    assert "mesh-converged; mesh limit" in rows[1]["fem3d_source"]
+    assert "not mesh-converged" in rows[0]["fem3d_source"] and "(3D not mesh-converged)" in text
     assert (out / "fig11.png").stat().st_size > 0
