@@ -45,7 +45,8 @@ def test_reference_for_takes_the_finest_settled_run_of_a_point():
     assert reference_for(scene, points + [finer]) is ref
     # ... unless no run of the point settled
     assert reference_for(scene, [finer]) is finer
-    assert reference_for(with_updates(scene, {"light.angle": "45 deg"}), points) is None
+    # a point of no stored physics (no run at 50 deg) has none
+    assert reference_for(with_updates(scene, {"light.angle": "50 deg"}), points) is None
     # a run of the same physics under another 3D law is no reference for this one
     disk = with_updates(scene, {"fem3d.surface_depth": False})
     assert same_physics(disk, scene) and not same_3d_law(disk, scene)
