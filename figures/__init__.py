@@ -24,19 +24,27 @@ def make(name: str, out, quick: bool = False, fem3d: str | None = None):
 
 
 def check_fem3d(name: str, fem3d: str | None) -> None:
-    """Refuse a 3D mesh for a figure that takes none, or one that cannot be built,
-    before any compute (ValueError naming it)."""
+    """Refuse a 3D mesh for a figure that takes none, or one the 3D model cannot run on
+    that figure's scene (fem3d.simulate.check_supported), before any compute
+    (ValueError naming it)."""
     if fem3d is None:
         return
     if name not in SNAPSHOTS:
         raise ValueError(f"--fem3d: {name} is a velocity curve; its 3D points are the stored "
                          "ones (validation/reference_3d.toml). --fem3d runs the 3D model "
                          f"for the snapshot figures {SNAPSHOTS[0]}-{SNAPSHOTS[-1]}")
-    from fem3d.mesh import resolve_mesh
-    from rodmodel.scene import builtin_scene
+    import importlib
+    import warnings
 
-    rod = builtin_scene("phototropic-flat").rod  # any catalogue rod: the spec's syntax
+    from fem3d.mesh import resolve_mesh
+    from fem3d.simulate import check_supported
+    from rodmodel.scene import SceneError, builtin_scene, with_updates
+
+    scene = builtin_scene(importlib.import_module(FIGURES[name]).SCENE)
     try:
-        resolve_mesh(fem3d, rod.length, rod.radius)
-    except ValueError as err:
+        resolve_mesh(fem3d, scene.rod.length, scene.rod.radius)
+        with warnings.catch_warnings():  # the run itself warns of a coarse mesh once
+            warnings.simplefilter("ignore")
+            check_supported(with_updates(scene, {"fem3d.mesh": fem3d}))
+    except (ValueError, SceneError) as err:
         raise ValueError(f"--fem3d: {err}") from None

@@ -4,9 +4,11 @@ from pathlib import Path
 
 from figures.common import snapshots
 
+SCENE = "heat-push"  # the catalogue scene it draws
+
 
 def make(out=Path("figures/out"), quick=False, fem3d=None):
-    return snapshots("fig07", "heat-push", Path(out), quick=quick, fem3d=fem3d, title="heat from below arches it; after a push it rolls to its convex side (paper Fig. 7)")
+    return snapshots("fig07", SCENE, Path(out), quick=quick, fem3d=fem3d, title="heat from below arches it; after a push it rolls to its convex side (paper Fig. 7)")
 
 
 if __name__ == "__main__":
