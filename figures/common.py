@@ -30,6 +30,11 @@ def scene(name: str, quick: bool, **updates):
     return with_updates(s, {**(QUICK if quick else {}), **updates})
 
 
+def fem3d_run_dir(out: Path, name: str, mesh: str) -> Path:
+    """Where a snapshot figure keeps its 3D run (fields, checkpoint, summary)."""
+    return Path(out) / f"{name}-fem3d-{mesh}"
+
+
 def _plt():
     import matplotlib
 
@@ -155,8 +160,14 @@ def snapshots(name: str, scene_name: str, out: Path, quick: bool = False,
     if fem3d is not None:
         from fem3d.simulate import simulate as simulate_fem
 
-        s3 = with_updates(s, {"fem3d.mesh": fem3d, **(QUICK_FEM3D if quick else {})})
-        r3 = simulate_fem(s3, progress=not quick)
+        # ParaView fields every 10 outputs (0.1 s): a scene's seconds, not 100s of MB
+        s3 = with_updates(s, {"fem3d.mesh": fem3d, "fem3d.field_every": 10,
+                              **(QUICK_FEM3D if quick else {})})
+        # into its own run directory beside the figure, with checkpoints: a 3D run of a
+        # scene's seconds takes hours, and the same command run again continues it
+        # (fem3d's --resume, which refuses a checkpoint of another scene or mesh)
+        r3 = simulate_fem(s3, progress=not quick, out=fem3d_run_dir(out, name, fem3d),
+                          resume=True)
         if r3.status == "failed":
             raise RuntimeError(f"{name}: the 3D run on {fem3d!r} failed: {r3.message}")
         runs.append((f"3D ({fem3d})", r3, "--", 1.5))

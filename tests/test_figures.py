@@ -1,6 +1,7 @@
 """Every figure script runs (reduced settings) and writes its picture."""
 
 import csv
+import json
 import math
 
 import pytest
@@ -50,6 +51,16 @@ def test_snapshots_with_the_3d_model_beside_the_rod(tmp_path, capsys):
     from rodmodel.cli import main
 
     assert main(["figures", "fig03", "--quick", "--fem3d", "8x1x8", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "fig03.png").stat().st_size > 10_000
+    # the 3D run keeps its own run directory; the same command again continues from
+    # its checkpoint (here: already at the end, so no step is taken)
+    run3d = tmp_path / "fig03-fem3d-8x1x8"
+    first = json.loads((run3d / "summary.json").read_text())
+    assert first["steps"] > 0 and first["status"] == "completed"
+    (tmp_path / "fig03.png").unlink()
+    assert main(["figures", "fig03", "--quick", "--fem3d", "8x1x8", "--out", str(tmp_path)]) == 0
+    again = json.loads((run3d / "summary.json").read_text())
+    assert again["steps"] == 0 and again["simulated_time"] == first["simulated_time"]
     assert (tmp_path / "fig03.png").stat().st_size > 10_000
     capsys.readouterr()
     assert main(["figures", "fig11", "--fem3d", "coarse", "--out", str(tmp_path / "x")]) == 2
