@@ -57,6 +57,7 @@ def velocity_curve(name: str, scene_name: str, vary: str, xlabel: str, out: Path
                    quick: bool = False, paper_points=(), paper_note: str = "",
                    x_of=None, extra: dict | None = None) -> Path:
     """Steady velocity against one varied field (a rod-model map)."""
+    from rodmodel.measures import end_speed
     from validation.maps import parse_vary, run_map
 
     s = scene(scene_name, quick, **(extra or {}))
@@ -72,7 +73,7 @@ def velocity_curve(name: str, scene_name: str, vary: str, xlabel: str, out: Path
     # runs stop before any point settles: all drawn as the curve)
     settled = np.isin(np.asarray(ds["status"]), ("steady", "steady-state")) | quick
     ax.plot(x[settled], v[settled], "o-", label="stimroll rod model")
-    steady = [(xi, 1e3 * r.velocity) for xi, r in zip(x, refs) if r and not r.unstable]
+    steady = [(xi, 1e3 * r.velocity) for xi, r in zip(x, refs) if r and r.has_velocity]
     if steady:
         ax.plot(*zip(*steady), "s", ms=8, mfc="none", mew=1.5, color="k",
                 label="stimroll 3D (fem3d): mesh limit or finest settled mesh")
@@ -80,6 +81,15 @@ def velocity_curve(name: str, scene_name: str, vary: str, xlabel: str, out: Path
     if away:
         ax.plot(away, [0.0] * len(away), "^", ms=9, mfc="none", mew=1.5, color="k",
                 label="stimroll 3D: runs away from rest (no steady speed)")
+    drift = [(xi, 1e3 * end_speed(r.track["time"], r.track["distance"]), r.track["time"][-1])
+             for xi, r in zip(x, refs) if r and r.drifting]
+    if drift:
+        ax.plot([d[0] for d in drift], [d[1] for d in drift], "D", ms=7, mfc="none",
+                mew=1.5, color="k", label="stimroll 3D: no steady speed, still curling "
+                "(its speed at the run's end)")
+        for xi, vi, te in drift:
+            ax.annotate(f"3D at {te:.2g} s", (xi, vi), textcoords="offset points",
+                        xytext=(-6, 6), ha="right", fontsize=7)
     for i, (px, pv, lab) in enumerate(paper_points):
         ax.plot([px], [pv], "r*", ms=12, label=lab if i == 0 else None)
     if not settled.all():
@@ -92,7 +102,8 @@ def velocity_curve(name: str, scene_name: str, vary: str, xlabel: str, out: Path
         ax.set_ylim(top=top)
     path = _finish_velocity_plot(plt, fig, ax, name, xlabel, quick, paper_note, out)
     table = ds.to_dataframe()
-    # the stored 3D point of each value (m/s; nan: none stored, or its 3D rod runs away)
+    # the stored 3D point of each value (m/s; nan: none stored, or its 3D rod runs away
+    # or keeps curling)
     table["fem3d_reference_velocity"] = [r.velocity if r else np.nan for r in refs]
     table["fem3d_reference"] = [r.label() if r else "" for r in refs]
     table.to_csv(out / f"{name}.csv")
@@ -129,19 +140,30 @@ def curvature_curves(name: str, scene_name: str, diameters_mm, amplitudes, out: 
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    rows = []
-    for D in diameters_mm:
+    rows, marked = [], False
+    for k, D in enumerate(diameters_mm):
         s = scene(scene_name, quick, **{"rod.diameter": f"{D} mm"})
         axis = parse_vary(s, "heat.amplitude=" + ",".join(str(a) for a in amplitudes))
         ds = run_map(s, [axis], method=map_method(quick))
         rc = np.asarray(ds["radius_of_curvature"]) * 1e3
         v = np.asarray(ds["steady_velocity"]) * 1e3
-        ax.plot(rc, v, "o-", label=f"D = {D} mm")
-        rows += [(D, a, r, vv) for a, r, vv in zip(amplitudes, rc, v)]
+        ax.plot(rc, v, "o-", color=f"C{k}", label=f"D = {D} mm")
+        # the stored 3D points of this diameter, at their own radius of curvature
+        refs = stored_3d_points(s, axis)
+        at = [(1e3 * r.radius_of_curvature, 1e3 * r.velocity) for r in refs
+              if r and r.has_velocity and np.isfinite(r.radius_of_curvature)]
+        if at:
+            ax.plot(*zip(*at), "s", ms=8, mfc="none", mew=1.5, color=f"C{k}",
+                    label=None if marked else "stimroll 3D (fem3d), finest settled mesh")
+            marked = True
+        rows += [(D, a, r, vv, 1e3 * ref.radius_of_curvature if ref else np.nan,
+                  1e3 * ref.velocity if ref and ref.has_velocity else np.nan)
+                 for a, r, vv, ref in zip(amplitudes, rc, v, refs)]
     path = _finish_velocity_plot(plt, fig, ax, name, "radius of curvature (mm)", quick, note,
                                  out)
     np.savetxt(out / f"{name}.csv", np.array(rows), delimiter=",",
-               header="diameter_mm,amplitude,radius_of_curvature_mm,steady_velocity_mm_s")
+               header="diameter_mm,amplitude,radius_of_curvature_mm,steady_velocity_mm_s,"
+               "fem3d_radius_of_curvature_mm,fem3d_reference_velocity_mm_s")
     return path
 
 

@@ -208,6 +208,30 @@ def window_velocity(t: np.ndarray, centreline: np.ndarray, scene: Scene,
     return float(np.linalg.norm(xy[1] - xy[0]) / (t[i1] - t[i0]))
 
 
+def shape_track(t: np.ndarray, centreline: np.ndarray, scene: Scene, times) -> dict:
+    """How a run rolled and curled, sampled at ``times`` (s; the nearest record): the
+    mass centre's ground distance from the first record (m) and the rod's end-to-end
+    chord in the ground plane (m), each (len(times),). What a run that does not settle
+    is compared by (a long rod that keeps curling has no steady speed to compare).
+    t (n,), centreline (n, M, 3)."""
+    t = np.asarray(t)
+    idx = [int(np.argmin(np.abs(t - ti))) for ti in np.atleast_1d(times)]
+    x = np.asarray(centreline)[idx]
+    g = ground_coordinates(mass_centre(x), scene)
+    g0 = ground_coordinates(mass_centre(np.asarray(centreline)[:1]), scene)[0]
+    chord = ground_coordinates(x[:, -1] - x[:, 0], scene)
+    return {"time": t[idx], "distance": np.linalg.norm(g - g0, axis=1),
+            "chord": np.linalg.norm(chord, axis=1)}
+
+
+def end_speed(time, distance, window: float = 0.5) -> float:
+    """Speed (m/s) over the last ``window`` s of a track (time (k,) s, distance (k,) m:
+    shape_track's): the least-squares slope there; nan with fewer than two times in it."""
+    time, distance = np.asarray(time), np.asarray(distance)
+    last = time >= time[-1] - window - 1e-9
+    return float(slope(time[last], distance[last])) if last.sum() >= 2 else math.nan
+
+
 def richardson(h, v):
     """Observed order p and extrapolated value of a quantity v (3,) computed at
     resolution sizes h (3,) (mesh size, 1 / elements; any decreasing sizes, not

@@ -133,3 +133,24 @@ def test_phototropic_start_agrees_with_the_3d_model():
     assert abs(travel[0] / travel[1] - 1) < 0.12
     per_radian = [m["steady_velocity"] / -m["spin_rate"] for m in (rod, fem)]
     assert abs(per_radian[0] / per_radian[1] - 1) < 0.02
+
+
+def test_the_rod_model_curls_as_the_stored_3d_19mm_rod_does():
+    """The 19 mm rod under light at 60 deg has no steady speed in 3D: it rolls and keeps
+    curling in the ground plane (validation/reference_3d.toml, a drifting point with its
+    track). The rod model, run the same time from rest, must roll the same distance and
+    curl by the same amount along the whole track. Tolerance 10%: the coarse 3D mesh of
+    the track is itself 4-7% from its mesh limit in steady speed (8 mm: 4.3%, 13 mm:
+    7.2%; README, 3D points), plus margin. A rod model that did not curl in the plane
+    would miss the curl by ~100%."""
+    from rodmodel.scene import builtin_scene, with_updates
+    from validation.reference import reference_for
+    from validation.report import rod_along_track
+
+    scene = with_updates(builtin_scene("light-angle"), {"rod.length": "19 mm"})
+    ref = reference_for(scene)
+    assert ref is not None and ref.drifting
+    d = rod_along_track(scene, ref.track)
+    assert d["until"] == pytest.approx(ref.track["time"][-1])
+    assert d["distance"] < 0.10 and d["curl"] < 0.10
+    assert d["speed"] == pytest.approx(d["reference_speed"], rel=0.10)

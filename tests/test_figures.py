@@ -4,6 +4,8 @@ import csv
 import json
 import math
 
+import numpy as np
+
 import pytest
 
 from figures import FIGURES, make
@@ -16,6 +18,28 @@ def test_figure_script_runs(name, tmp_path):
     table = tmp_path / f"{name}.csv"
     if name in ("fig11", "fig12", "fig13"):  # the velocity curves mark the stored 3D points
         _check_stored_3d_column(table)
+    if name == "fig09":  # and so does Fig. 9, at the 3D point's own radius of curvature
+        _check_stored_3d_curvature_points(table)
+
+
+def _check_stored_3d_curvature_points(table):
+    """Fig. 9's 3D columns are the stored points of each row's scene (thermal-curvature
+    at the row's diameter and amplitude): the quick grid hits the D = 2.7 mm, -0.05 one."""
+    from rodmodel.scene import builtin_scene, with_updates
+    from validation.reference import reference_for
+
+    rows = np.loadtxt(table, delimiter=",", ndmin=2)
+    found = 0
+    for D, amp, _, _, r3, v3 in rows:
+        ref = reference_for(with_updates(builtin_scene("thermal-curvature"),
+                                         {"rod.diameter": f"{D} mm", "heat.amplitude": amp}))
+        if ref is None or not ref.has_velocity:
+            assert math.isnan(v3)
+        else:
+            assert v3 == pytest.approx(1e3 * ref.velocity, rel=1e-12)
+            assert r3 == pytest.approx(1e3 * ref.radius_of_curvature, rel=1e-12)
+            found += 1
+    assert found >= 1
 
 
 def _check_stored_3d_column(table):
@@ -35,7 +59,7 @@ def _check_stored_3d_column(table):
     for r, value in zip(rows, axis.values):
         ref = reference_for(with_updates(base, {key: axis.setting(value)}))
         got = float(r["fem3d_reference_velocity"] or "nan")  # pandas writes nan as ""
-        if ref is None or ref.unstable:
+        if ref is None or not ref.has_velocity:
             assert math.isnan(got)
         else:
             assert got == pytest.approx(ref.velocity, rel=1e-12)

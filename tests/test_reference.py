@@ -14,9 +14,13 @@ def test_every_stored_point_loads_with_its_provenance():
     points = load_points()
     assert points, f"{DEFAULT_PATH} holds no points"
     for p in points:
-        # an unstable point (its 3D rod ran away) gives no velocity and says so
-        assert (p.steady_velocity > 0) if not p.unstable else (
-            math.isnan(p.velocity) and not p.settled and "runs away" in p.label())
+        # an unstable point (its 3D rod ran away) or a drifting one (it kept curling)
+        # gives no velocity and says so; a drifting one gives its track instead
+        assert (p.steady_velocity > 0) if p.has_velocity else (
+            math.isnan(p.velocity) and not p.settled
+            and ("runs away" if p.unstable else "drifting") in p.label())
+        if p.drifting:
+            assert p.track["time"][0] == 0 and len(p.track["chord"]) == len(p.track["time"])
         assert p.hex > 0 and p.date and p.command
         assert p.mesh in p.label()
 
@@ -82,6 +86,28 @@ def test_reference_for_takes_the_finest_settled_run_of_a_point():
      'settled = false\nmesh_converged = false\ndate = "d"\ncommand = "c"', "unstable"),
     ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\n'
      'settled = false\nmesh_converged = false\ndate = "d"\ncommand = "c"', "steady_velocity"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\n'
+     'steady_velocity = "1 mm/s"\nradius_of_curvature = "3 mm/s"\nsettled = true\n'
+     'mesh_converged = false\ndate = "d"\ncommand = "c"', "radius_of_curvature"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\n'
+     'steady_velocity = "1 mm/s"\nradius_of_curvature = "0 mm"\nsettled = true\n'
+     'mesh_converged = false\ndate = "d"\ncommand = "c"', "radius_of_curvature"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\ndrifting = true\n'
+     'settled = false\nmesh_converged = false\ndate = "d"\ncommand = "c"', "needs its track"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\ndrifting = true\n'
+     'unstable = true\nsettled = false\nmesh_converged = false\ndate = "d"\ncommand = "c"',
+     "not both"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\ndrifting = true\n'
+     'settled = false\nmesh_converged = false\ndate = "d"\ncommand = "c"\n'
+     '[point.track]\ntime_s = [0, 1]\ndistance_mm = [0, 1, 2]\nchord_mm = [3, 3]',
+     "one value per time"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\ndrifting = true\n'
+     'settled = false\nmesh_converged = false\ndate = "d"\ncommand = "c"\n'
+     '[point.track]\ntime_s = [1, 0]\ndistance_mm = [0, 1]\nchord_mm = [3, 3]',
+     "time_s: must increase"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\ndrifting = true\n'
+     'settled = false\nmesh_converged = false\ndate = "d"\ncommand = "c"\n'
+     '[point.track]\ntime_s = [0, 1]\ndistance_mm = [0, 1]', "track: a table of exactly"),
 ])
 def test_a_bad_point_is_refused_by_field(tmp_path, text, field):
     path = tmp_path / "ref.toml"
@@ -271,3 +297,25 @@ def test_the_report_says_where_the_3d_rod_runs_away():
     assert "| runs away |" in text and "3D unstable (runs away); the rod too: agree" in text
     text = markdown([dict(case, rows=[dict(row, rod_status="steady-state")])], quick=False)
     assert "rod steady: the models disagree" in text
+
+
+def test_the_report_compares_the_rod_model_along_a_drifting_3d_track():
+    """A stored drifting point (the 19 mm rod keeps curling in 3D, no steady speed)
+    gives the report no velocity but the rod model along its track: the verdict says
+    how far apart the two are and over what time."""
+    from validation.report import markdown
+
+    ref = reference_for(with_updates(builtin_scene("light-angle"), {"rod.length": "19 mm"}))
+    assert ref is not None and ref.drifting and "drifting" in ref.label()
+    row = {"rod.length": 19.0, "unit": "mm", "rod_steady_velocity": 6.6e-4,
+           "rod_refined_steady_velocity": 6.6e-4, "rod_numerical_error": 0.0,
+           "fem3d_steady_velocity": ref.velocity, "rod_vs_fem3d": math.nan,
+           "fem3d_source": ref.label(), "fem3d_unstable": False, "fem3d_drifting": True,
+           "track_until": 2.0, "track_distance": 0.04, "track_curl": 0.05,
+           "track_speed": 7.2e-3, "track_reference_speed": 7.1e-3, "rod_status": "steady-state"}
+    case = {"figure": "fig13", "scene": "light-angle", "key": "rod.length", "paper": "p",
+            "targeted": True, "fem3d_mesh": None, "rows": [row]}
+    text = markdown([case], quick=False)
+    assert "| drifts |" in text
+    assert ("along its track to 2 s the rod model's distance is within 4.00% and its curl "
+            "within 5.00%, speed over the last 0.5 s 7.2 against 7.1 mm/s") in text

@@ -34,6 +34,35 @@ def relative_difference(rod: float, ref: float) -> float:
     return (rod - ref) / abs(ref)
 
 
+def track_difference(t, centreline, scene: Scene, track: dict, window: float = 0.5) -> dict:
+    """A run (t (n,), centreline (n, M, 3)) against a stored track of another run of the
+    same scene (validation.reference: time (s), distance (m), chord (m), (k,) arrays),
+    at the track's times up to the end both reach:
+
+    - distance: the largest difference of the distance rolled, over the track's distance
+      at the common end;
+    - curl: the largest difference of the end-to-end chord, over how far the track's
+      rod has curled in (rod length minus its chord) at the common end;
+    - speed, reference_speed: each run's over the last ``window`` s before the common
+      end (m/s).
+    """
+    from rodmodel.measures import end_speed, shape_track
+
+    t = np.asarray(t)
+    keep = track["time"] <= t[-1] + 1e-9
+    times = track["time"][keep]
+    if len(times) < 2:
+        raise ValueError(f"the run ends at {t[-1]:.3g} s, before the track's second time")
+    mine = shape_track(t, centreline, scene, times)
+    d_ref, c_ref = track["distance"][keep], track["chord"][keep]
+    curl = scene.rod.length - c_ref[-1]
+    return {"until": float(times[-1]),
+            "distance": float(np.max(np.abs(mine["distance"] - d_ref)) / d_ref[-1]),
+            "curl": float(np.max(np.abs(mine["chord"] - c_ref)) / curl) if curl > 0 else math.nan,
+            "speed": end_speed(times, mine["distance"], window),
+            "reference_speed": end_speed(times, d_ref, window)}
+
+
 def compare(scene: Scene, mesh: str | None = None, progress: bool = False,
             out: Path | None = None) -> dict:
     """Run `scene` with the rod model and fem3d; returns the comparison table (SI)."""

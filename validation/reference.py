@@ -10,7 +10,10 @@ meshes were run for one point, the settled run with the most elements is the
 reference (a finer run caught before it settled is listed, not used). A point whose
 3D rod does not settle at all but runs away from the state the scene starts in is
 stored with ``unstable = true`` and no velocity: the report then says so instead of
-comparing a speed.
+comparing a speed. One that keeps changing shape without running away (a long rod that
+curls on for seconds) is stored with ``drifting = true``, no velocity and its
+``track``, the distance it rolled and its end-to-end chord at a few times: the report
+compares the rod model's run with that track.
 """
 
 from __future__ import annotations
@@ -28,13 +31,17 @@ __all__ = ["ReferencePoint", "load_points", "same_physics", "same_3d_law", "refe
            "DEFAULT_PATH"]
 
 DEFAULT_PATH = Path(__file__).with_name("reference_3d.toml")
-_OPTIONAL = {"note", "extrapolated_velocity", "unstable"}
+_OPTIONAL = {"note", "extrapolated_velocity", "unstable", "radius_of_curvature", "drifting",
+             "track"}
 
 #: the parts of a scene that set its physics (the rest is numerics and output)
 PHYSICS = ("rod", "damping", "ground", "stimulus", "push")
 
 _KEYS = {"scene", "set", "mesh", "hex", "steady_velocity", "settled", "mesh_converged",
-         "date", "command", "note", "extrapolated_velocity", "unstable"}
+         "date", "command", "note", "extrapolated_velocity", "unstable", "radius_of_curvature",
+         "drifting", "track"}
+#: the columns of a point's `track` (each a list, one value per time)
+_TRACK = {"time_s": "time", "distance_mm": "distance", "chord_mm": "chord"}
 
 
 @dataclass(frozen=True)
@@ -56,6 +63,18 @@ class ReferencePoint:
     # the mesh limit extrapolated from this and coarser settled levels (m/s; nan: none)
     extrapolated_velocity: float = math.nan
     unstable: bool = False
+    # the run's 3D radius of curvature (m; nan: not stored), what Figs. 9-10 plot against
+    radius_of_curvature: float = math.nan
+    # the 3D rod neither settled nor ran away: it kept changing shape (no velocity)
+    drifting: bool = False
+    # time (s), distance rolled (m) and ground chord (m), (n,) arrays (rodmodel.measures.
+    # shape_track); None: not stored
+    track: dict | None = field(default=None, hash=False, compare=False)
+
+    @property
+    def has_velocity(self) -> bool:
+        """Whether the point gives a steady speed to compare (not unstable, drifting)."""
+        return not (self.unstable or self.drifting)
 
     @property
     def velocity(self) -> float:
@@ -68,6 +87,9 @@ class ReferencePoint:
         """How the report names the value's source, e.g. 'medium, settled'."""
         if self.unstable:
             return f"{self.mesh} ({self.hex} hex), unstable: runs away"
+        if self.drifting:
+            return (f"{self.mesh} ({self.hex} hex), drifting: no steady speed "
+                    f"(its track to {self.track['time'][-1]:.3g} s)")
         state = "settled" if self.settled else "not settled"
         conv = "mesh-converged" if self.mesh_converged else "not mesh-converged"
         extra = (f"; mesh limit extrapolated from {1e3 * self.steady_velocity:.4g} mm/s "
@@ -79,17 +101,26 @@ def _point(d: dict, where: str) -> ReferencePoint:
     unknown = sorted(set(d) - _KEYS)
     if unknown:
         raise SceneError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(_KEYS)}")
-    unstable = d.get("unstable", False)
-    if not isinstance(unstable, bool):
-        raise SceneError(f"{where}.unstable: true or false, got {unstable!r}")
-    # an unstable point has no steady velocity to give
-    missing = sorted(_KEYS - set(d) - _OPTIONAL - ({"steady_velocity"} if unstable else set()))
+    for key in ("unstable", "drifting"):
+        if not isinstance(d.get(key, False), bool):
+            raise SceneError(f"{where}.{key}: true or false, got {d[key]!r}")
+    unstable, drifting = d.get("unstable", False), d.get("drifting", False)
+    kind = "unstable" if unstable else "drifting" if drifting else None
+    if unstable and drifting:
+        raise SceneError(f"{where}: a point is unstable (runs away) or drifting (keeps "
+                         "changing shape), not both")
+    # an unstable or drifting point has no steady velocity to give
+    missing = sorted(_KEYS - set(d) - _OPTIONAL - ({"steady_velocity"} if kind else set()))
     if missing:
         raise SceneError(f"{where}: missing {missing}")
-    if unstable and ("steady_velocity" in d or "extrapolated_velocity" in d or d["settled"]
-                     or d["mesh_converged"]):
-        raise SceneError(f"{where}: an unstable point has no steady or extrapolated velocity "
+    if kind and ("steady_velocity" in d or "extrapolated_velocity" in d or d["settled"]
+                 or d["mesh_converged"]):
+        raise SceneError(f"{where}: a {kind} point has no steady or extrapolated velocity "
                          "and is neither settled nor mesh-converged; say what it did in `note`")
+    if drifting and "track" not in d:
+        raise SceneError(f"{where}.track: a drifting point needs its track (time_s, "
+                         "distance_mm, chord_mm): what the rod model is compared with")
+    track = _track(d["track"], f"{where}.track") if "track" in d else None
     from fem3d.mesh import resolve_mesh
 
     scene = with_updates(builtin_scene(d["scene"]), dict(d["set"]))
@@ -97,8 +128,8 @@ def _point(d: dict, where: str) -> ReferencePoint:
         resolve_mesh(d["mesh"], scene.rod.length, scene.rod.radius)
     except ValueError as err:
         raise SceneError(f"{where}.mesh: {err}") from None
-    v = math.nan if unstable else to_si(d["steady_velocity"], "m/s", f"{where}.steady_velocity")
-    if not (unstable or v > 0):
+    v = math.nan if kind else to_si(d["steady_velocity"], "m/s", f"{where}.steady_velocity")
+    if not (kind or v > 0):
         raise SceneError(f"{where}.steady_velocity: must be > 0, got {d['steady_velocity']!r}")
     for key in ("settled", "mesh_converged"):
         if not isinstance(d[key], bool):
@@ -109,9 +140,61 @@ def _point(d: dict, where: str) -> ReferencePoint:
         if not extra > 0:
             raise SceneError(f"{where}.extrapolated_velocity: must be > 0, got "
                              f"{d['extrapolated_velocity']!r}")
+    radius = math.nan
+    if "radius_of_curvature" in d:
+        radius = to_si(d["radius_of_curvature"], "m", f"{where}.radius_of_curvature")
+        if not radius > 0:
+            raise SceneError(f"{where}.radius_of_curvature: must be > 0, got "
+                             f"{d['radius_of_curvature']!r}")
     return ReferencePoint(scene, dict(d["set"]), str(d["mesh"]), int(d["hex"]), v,
                           d["settled"], d["mesh_converged"], str(d["date"]),
-                          str(d["command"]), str(d.get("note", "")), extra, unstable)
+                          str(d["command"]), str(d.get("note", "")), extra, unstable, radius,
+                          drifting, track)
+
+
+def _track(t: object, where: str) -> dict:
+    """A point's track table, checked (equal lengths, increasing times, finite) and in
+    SI: time (s), distance (m), chord (m)."""
+    import numpy as np
+
+    if not isinstance(t, dict) or set(t) != set(_TRACK):
+        raise SceneError(f"{where}: a table of exactly {sorted(_TRACK)} (lists, one value "
+                         f"per time), got {sorted(t) if isinstance(t, dict) else t!r}")
+    cols = {}
+    for key, name in _TRACK.items():
+        try:
+            a = np.asarray(t[key], dtype=float)
+        except (TypeError, ValueError):
+            raise SceneError(f"{where}.{key}: a list of numbers, got {t[key]!r}") from None
+        if a.ndim != 1 or len(a) < 2 or not np.all(np.isfinite(a)):
+            raise SceneError(f"{where}.{key}: at least two finite numbers, got {t[key]!r}")
+        cols[name] = a if key == "time_s" else 1e-3 * a
+    if len({len(a) for a in cols.values()}) != 1:
+        raise SceneError(f"{where}: time_s, distance_mm and chord_mm need one value per time "
+                         f"(got {[len(a) for a in cols.values()]})")
+    if np.any(np.diff(cols["time"]) <= 0):
+        raise SceneError(f"{where}.time_s: must increase")
+    return cols
+
+
+def track_of_run(run, every: float = 0.1) -> dict:
+    """The `track` table of a 3D run directory (its checkpoint.npz) every ``every``
+    seconds, ready to paste into reference_3d.toml (time_s, distance_mm, chord_mm)."""
+    import json
+
+    import numpy as np
+
+    from rodmodel.measures import shape_track
+    from rodmodel.scene import scene_from_dict
+
+    d = np.load(Path(run) / "checkpoint.npz", allow_pickle=False)
+    scene = scene_from_dict(json.loads(str(d["scene_json"])))
+    t = d["rec_t"]
+    times = np.arange(t[0], t[-1] + 1e-9, every)
+    tr = shape_track(t, d["rec_x"], scene, times)
+    return {"time_s": [round(float(x), 4) for x in tr["time"]],
+            "distance_mm": [round(1e3 * float(x), 4) for x in tr["distance"]],
+            "chord_mm": [round(1e3 * float(x), 4) for x in tr["chord"]]}
 
 
 def load_points(path: Path | str = DEFAULT_PATH) -> list[ReferencePoint]:
@@ -156,3 +239,24 @@ def reference_for(scene: Scene, points: list[ReferencePoint] | None = None):
     points = load_points() if points is None else points
     matches = [p for p in points if same_physics(p.scene, scene) and same_3d_law(p.scene, scene)]
     return max(matches, key=lambda p: (p.settled, p.hex)) if matches else None
+
+
+def track_toml(run, every: float = 0.1) -> str:
+    """``[point.track]`` of a 3D run directory as TOML text (track_of_run), to paste under
+    its point in reference_3d.toml."""
+    tr = track_of_run(run, every)
+
+    def wrapped(v):  # ten values a line
+        rows = [", ".join(f"{x:g}" for x in v[i:i + 10]) for i in range(0, len(v), 10)]
+        return "[\n    " + ",\n    ".join(rows) + ",\n]"
+
+    return "[point.track]\n" + "".join(f"{k} = {wrapped(v)}\n" for k, v in tr.items())
+
+
+if __name__ == "__main__":  # python -m validation.reference RUN_DIR: a run's track as TOML
+    import sys
+
+    if len(sys.argv) != 2:
+        sys.exit("usage: python -m validation.reference RUN_DIR  (a fem3d run with a "
+                 "checkpoint.npz): prints its [point.track] table")
+    print(track_toml(sys.argv[1]), end="")

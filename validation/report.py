@@ -79,6 +79,7 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
 
     from .compare import relative_difference
 
+    tracks: dict[int, dict] = {}  # row -> the rod model against a drifting 3D point
     scene = builtin_scene(case.scene)
     if quick:
         scene = with_updates(scene, QUICK)
@@ -98,11 +99,14 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
         from .reference import load_points, reference_for
 
         points = load_points()
-        fem = []
-        for s in scenes:
-            ref = reference_for(s, points)
-            fem.append((ref.velocity, f"{ref.label()}, stored {ref.date}", ref.unstable)
-                       if ref else (math.nan, "", False))
+        refs = [reference_for(s, points) for s in scenes]
+        fem = [(ref.velocity, f"{ref.label()}, stored {ref.date}", ref.unstable)
+               if ref else (math.nan, "", False) for ref in refs]
+        # a 3D point without a steady speed that kept changing shape: the rod model
+        # runs the same time from the same start and is compared along the 3D's track
+        for i, ref in enumerate(refs):
+            if ref and ref.drifting:
+                tracks[i] = rod_along_track(scenes[i], ref.track, quick, progress)
     solved = {} if solved is None else solved
     rows = []
     for i, value in enumerate(axis.values):
@@ -141,6 +145,9 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             "fem3d_source": source,
             "fem3d_unstable": unstable,  # the 3D rod ran away: no velocity to compare
             "rod_vs_fem3d": relative_difference(v, v3),
+            # the 3D rod kept changing shape: the rod model along its track instead
+            "fem3d_drifting": i in tracks,
+            **({f"track_{k}": x for k, x in tracks[i].items()} if i in tracks else {}),
             "section_viscosity": f_sv,
             "section_elasticity": g_sv,
             "section_elastic_lag_s": tau_sv,
@@ -151,6 +158,21 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             "targeted": case.targeted, "fem3d_mesh": fem_mesh, "section_mesh": section_mesh,
             "rows": rows,
             "rod_run_time_s": float(base.attrs["run_time_s"])}
+
+
+def rod_along_track(scene, track: dict, quick: bool = False, progress: bool = False) -> dict:
+    """The rod model run from the scene's start to the end of a stored 3D track (its
+    own duration at quick settings) and compared with it (validation.compare.
+    track_difference): until (s), distance and curl (relative), speed and reference_speed
+    (m/s, over the last 0.5 s)."""
+    from rodmodel.simulation import simulate
+
+    from .compare import track_difference
+
+    end = scene.run.duration if quick else float(track["time"][-1])
+    r = simulate(with_updates(scene, {"run.duration": f"{end} s",
+                                      "run.stop_when_steady": False}), progress=progress)
+    return track_difference(r.t, r.x, r.scene, track)
 
 
 def _pct(x: float) -> str:
@@ -187,7 +209,14 @@ def markdown(cases: list[dict], quick: bool) -> str:
         for r in c["rows"]:
             d = r["rod_vs_fem3d"]
             steady = r["rod_status"] in ("steady", "steady-state")
-            if r.get("fem3d_unstable"):
+            if r.get("fem3d_drifting"):
+                verdict = (f"3D drifts (no steady speed); along its track to "
+                           f"{r['track_until']:.3g} s the rod model's distance is within "
+                           f"{_pct(r['track_distance']).lstrip('+')} and its curl within "
+                           f"{_pct(r['track_curl']).lstrip('+')}, speed over the last 0.5 s "
+                           f"{_mm(r['track_speed'])} against {_mm(r['track_reference_speed'])} "
+                           "mm/s; the rod v column is the state the rod model settles in")
+            elif r.get("fem3d_unstable"):
                 verdict = "3D unstable (runs away); " + (
                     "rod steady: the models disagree" if steady else "the rod too: agree")
             elif not math.isfinite(d):
@@ -214,7 +243,7 @@ def markdown(cases: list[dict], quick: bool) -> str:
             lines.append(f"| {r[key]:.4g} | {_mm(r['rod_steady_velocity'])} | "
                          f"{_mm(r['rod_refined_steady_velocity'])} | "
                          f"{_pct(r['rod_numerical_error'])} | "
-                         f"{'runs away' if r.get('fem3d_unstable') else _mm(r['fem3d_steady_velocity'])}"
+                         f"{'runs away' if r.get('fem3d_unstable') else 'drifts' if r.get('fem3d_drifting') else _mm(r['fem3d_steady_velocity'])}"
                          f" | {_pct(d)} | {sv} | "
                          f"{_pct(r.get('rod_section_viscosity_vs_fem3d', math.nan))} | {verdict} | "
                          f"{r['fem3d_source'] or '—'} |")
@@ -241,6 +270,11 @@ def plot_case(c: dict, out: Path) -> Path:
     v3 = [1e3 * r["fem3d_steady_velocity"] for r in c["rows"]]
     if any(math.isfinite(v) for v in v3):
         ax.plot(x, v3, "s", label=f"fem3d ({c['fem3d_mesh'] or 'stored runs, finest mesh'})")
+    drift = [(xi, 1e3 * r["track_reference_speed"]) for xi, r in zip(x, c["rows"])
+             if r.get("fem3d_drifting")]
+    if drift:
+        ax.plot(*zip(*drift), "s", mfc="none", color="C2",
+                label="fem3d drifting: its speed over its run's last 0.5 s")
     vs = [1e3 * r.get("rod_section_viscosity_steady_velocity", math.nan) for r in c["rows"]]
     if any(math.isfinite(v) for v in vs):
         ax.plot(x, vs, "D", mfc="none", label="rod, finite law + 3D section couples")
