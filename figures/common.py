@@ -73,6 +73,17 @@ def velocity_curve(name: str, scene_name: str, vary: str, xlabel: str, out: Path
     # runs stop before any point settles: all drawn as the curve)
     settled = np.isin(np.asarray(ds["status"]), ("steady", "steady-state")) | quick
     ax.plot(x[settled], v[settled], "o-", label="stimroll rod model")
+    # a rod-model state that no longer lies on the ground (its highest point more than
+    # a diameter above a lying rod's axis: the 16-19 mm rods fold into a standing U)
+    # is another state, not the rolling of the others: say so beside the point
+    radius = np.array([with_updates(s, {axis.key: axis.setting(a)}).rod.radius
+                       for a in axis.values])
+    lifted = settled & (np.asarray(ds["lift"]) > 2 * radius)
+    for xi, vi, li, ai in zip(x[lifted], v[lifted], np.asarray(ds["lift"])[lifted],
+                              np.asarray(ds["rolling_direction_angle"])[lifted]):
+        ax.annotate(f"rod stands up\n(lift {1e3 * li:.2g} mm,\ntoward {np.degrees(ai):.0f}°)",
+                    (xi, vi), textcoords="offset points", xytext=(0, 8), ha="center",
+                    fontsize=6.5, color="C0")
     steady = [(xi, 1e3 * r.velocity) for xi, r in zip(x, refs) if r and r.has_velocity]
     if steady:
         ax.plot(*zip(*steady), "s", ms=8, mfc="none", mew=1.5, color="k",
@@ -89,7 +100,7 @@ def velocity_curve(name: str, scene_name: str, vary: str, xlabel: str, out: Path
                 "(its speed at the run's end)")
         for xi, vi, te in drift:
             ax.annotate(f"3D at {te:.2g} s", (xi, vi), textcoords="offset points",
-                        xytext=(-6, 6), ha="right", fontsize=7)
+                        xytext=(-8, -3), ha="right", va="center", fontsize=7)
     for i, (px, pv, lab) in enumerate(paper_points):
         ax.plot([px], [pv], "r*", ms=12, label=lab if i == 0 else None)
     if not settled.all():

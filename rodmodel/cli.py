@@ -163,6 +163,8 @@ def cmd_steady(args) -> int:
               f"{math.degrees(m['rolling_direction_angle']):.1f} deg (ground frame)\n"
               f"  spin             {m['spin_rate']:.4g} rad/s\n"
               f"  radius of curv.  {m['radius_of_curvature'] * 1e3:.4g} mm\n"
+              f"  lift             {m['lift'] * 1e3:.3g} mm (highest point above a lying "
+              f"rod's axis)\n"
               f"  fastest growth   {sol.growth_rate:.3g} /s (stable: no mode grows e-fold "
               f"within the run's {scene.run.duration:g} s)\n"
               f"  settling time    {m['settling_time']:.3g} s (slowest mode's decay)")

@@ -7,7 +7,8 @@ section centres). Velocities are measured in the ground plane:
   along the rolling direction (the direction of the total displacement);
 - heading change: rotation of the ground-projected chord (end to end) about the normal;
 - radius of curvature: circle through the ground-projected centreline (least squares),
-  and the 3D radius from the mean bending curvature of the centreline.
+  and the 3D radius from the mean bending curvature of the centreline;
+- lift: the centreline's highest point above a lying rod's axis (a folded or arched rod).
 """
 
 from __future__ import annotations
@@ -64,6 +65,14 @@ def curvature_radius_3d(pts: np.ndarray) -> float:
     return math.inf if k < 1e-12 else 1.0 / k
 
 
+def lift(points: np.ndarray, scene: Scene) -> float:
+    """How far the highest point of a centreline (M, 3) stands above the axis of a rod
+    lying on the ground (m): ~0 while it rolls lying down; ends or middle raised (a rod
+    folded into a standing U, an arch) show here."""
+    _, _, n = (np.array(v) for v in ground_frame(scene.ground))
+    return float(np.max(np.asarray(points) @ n) - scene.rod.radius)
+
+
 def mass_centre(centreline: np.ndarray) -> np.ndarray:
     """(n, 3) mass centres of (n, M, 3) equally spaced points from end to end (the rod
     model's nodes, fem3d's node layers): trapezoid weights, so a shape change alone (a
@@ -105,6 +114,7 @@ def rolling_measures(t: np.ndarray, centreline: np.ndarray, scene: Scene,
         "heading_change": heading,
         "ground_radius_of_curvature": circle_radius(ground_coordinates(centreline[-1], scene)),
         "radius_of_curvature": curvature_radius_3d(centreline[-1]),
+        "lift": lift(centreline[-1], scene),
     }
     if spin is not None:
         out["spin_rate"] = float(np.mean(spin[sel]))

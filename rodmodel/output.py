@@ -126,6 +126,8 @@ def print_summary(result, out: Path | None = None) -> None:
         f"(counter-clockwise seen from above)",
         f"curvature radius {m.get('radius_of_curvature', math.inf) * mm:.4g} mm (3D), "
         f"{m.get('ground_radius_of_curvature', math.inf) * mm:.4g} mm (on the ground)",
+        f"lift             {m.get('lift', math.nan) * mm:.3g} mm (highest point above a "
+        f"lying rod's axis)",
     ]
     power = result.summary().get("power_W") if hasattr(result, "mean_power") else None
     if power:

@@ -583,7 +583,7 @@ def _guess_vector(guess, prob: _Problem, p, scene: Scene):
 
 def _measures(s: SteadyRolling) -> dict:
     """The steady figures, named as in measures.rolling_measures."""
-    from .measures import circle_radius, curvature_radius_3d, ground_coordinates
+    from .measures import circle_radius, curvature_radius_3d, ground_coordinates, lift
 
     scene = s.scene
     g = ground_coordinates(s.velocity, scene)
@@ -595,6 +595,7 @@ def _measures(s: SteadyRolling) -> dict:
         "spin_rate": s.spin_rate,
         "radius_of_curvature": curvature_radius_3d(x),
         "ground_radius_of_curvature": circle_radius(ground_coordinates(x, scene)),
+        "lift": lift(x, scene),
         "growth_rate": s.growth_rate,
         # the slowest excitable mode's decay time: nylon's 6 s is longer than its 3 s
         # run, whose 'steady' 1.393 mm/s is then 4% above the settled 1.338

@@ -148,3 +148,23 @@ def test_local_curvature_of_a_helix_is_its_closed_form():
     arc = np.linspace(0.0, 3.0, 300)
     circle = 3e-3 * np.stack([np.cos(arc), np.sin(arc), 0 * arc], axis=1)
     assert curvature_radius_3d(circle) == pytest.approx(3e-3, rel=1e-4)
+
+
+def test_lift_is_the_highest_point_above_a_lying_rods_axis():
+    """rodmodel.measures.lift: 0 for a rod lying on the ground (axis one radius up),
+    h for one whose end is raised by h; on an incline, measured along its normal."""
+    from rodmodel.measures import lift
+    from rodmodel.scene import builtin_scene, ground_frame, with_updates
+
+    scene = builtin_scene("light-angle")
+    r = scene.rod.radius
+    s = np.linspace(-6e-3, 6e-3, 21)
+    lying = np.stack([s, 0 * s, r + 0 * s], axis=1)
+    assert lift(lying, scene) == pytest.approx(0.0, abs=1e-15)
+    raised = lying.copy()
+    raised[-1, 2] += 0.4e-3
+    assert lift(raised, scene) == pytest.approx(0.4e-3, rel=1e-12)
+    tilted = with_updates(scene, {"ground.incline": "20 deg"})
+    _, _, n = (np.array(v) for v in ground_frame(tilted.ground))
+    on_slope = np.stack([s, 0 * s, 0 * s], axis=1) + (r + np.where(s > 5e-3, 1e-3, 0.0))[:, None] * n
+    assert lift(on_slope, tilted) == pytest.approx(1e-3, rel=1e-12)
