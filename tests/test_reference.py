@@ -299,11 +299,12 @@ def test_the_report_says_where_the_3d_rod_runs_away():
     assert "rod steady: the models disagree" in text
 
 
-def test_the_report_compares_the_rod_model_along_a_drifting_3d_track():
+def test_the_report_compares_the_rod_model_along_a_drifting_3d_track(tmp_path):
     """A stored drifting point (the 19 mm rod keeps curling in 3D, no steady speed)
     gives the report no velocity but the rod model along its track: the verdict says
-    how far apart the two are and over what time."""
-    from validation.report import markdown
+    how far apart the two are and over what time, and a plot shows both tracks."""
+    from validation.compare import track_difference
+    from validation.report import markdown, plot_case
 
     ref = reference_for(with_updates(builtin_scene("light-angle"), {"rod.length": "19 mm"}))
     assert ref is not None and ref.drifting and "drifting" in ref.label()
@@ -319,3 +320,15 @@ def test_the_report_compares_the_rod_model_along_a_drifting_3d_track():
     assert "| drifts |" in text
     assert ("along its track to 2 s the rod model's distance is within 4.00% and its curl "
             "within 5.00%, speed over the last 0.5 s 7.2 against 7.1 mm/s") in text
+    assert "fig13_tracks.png" in text
+    # the track against itself: no difference, and the tracks' plot is written
+    tr = ref.track
+    line = np.linspace(-9.5e-3, 9.5e-3, 21)
+    x = np.zeros((len(tr["time"]), 21, 3))
+    x[:, :, 0] = line * (tr["chord"][:, None] / 19e-3)
+    x[:, :, 1] = tr["distance"][:, None]
+    d = track_difference(tr["time"], x, ref.scene, tr)
+    assert d["distance"] < 1e-12 and d["curl"] < 1e-12
+    assert d["speed"] == pytest.approx(d["reference_speed"], rel=1e-12)
+    plot_case(dict(case, rows=[dict(row, track_series=d["series"])]), tmp_path)
+    assert (tmp_path / "fig13_tracks.png").stat().st_size > 10_000

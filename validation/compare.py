@@ -44,7 +44,9 @@ def track_difference(t, centreline, scene: Scene, track: dict, window: float = 0
     - curl: the largest difference of the end-to-end chord, over how far the track's
       rod has curled in (rod length minus its chord) at the common end;
     - speed, reference_speed: each run's over the last ``window`` s before the common
-      end (m/s).
+      end (m/s);
+    - series: both runs at the track's times (time, distance, chord and the track's
+      reference_distance, reference_chord; lists, SI), for a plot.
     """
     from rodmodel.measures import end_speed, shape_track
 
@@ -60,7 +62,10 @@ def track_difference(t, centreline, scene: Scene, track: dict, window: float = 0
             "distance": float(np.max(np.abs(mine["distance"] - d_ref)) / d_ref[-1]),
             "curl": float(np.max(np.abs(mine["chord"] - c_ref)) / curl) if curl > 0 else math.nan,
             "speed": end_speed(times, mine["distance"], window),
-            "reference_speed": end_speed(times, d_ref, window)}
+            "reference_speed": end_speed(times, d_ref, window),
+            "series": {"time": times.tolist(), "distance": mine["distance"].tolist(),
+                       "chord": mine["chord"].tolist(), "reference_distance": d_ref.tolist(),
+                       "reference_chord": c_ref.tolist()}}
 
 
 def compare(scene: Scene, mesh: str | None = None, progress: bool = False,

@@ -248,6 +248,10 @@ def markdown(cases: list[dict], quick: bool) -> str:
                          f"{_pct(r.get('rod_section_viscosity_vs_fem3d', math.nan))} | {verdict} | "
                          f"{r['fem3d_source'] or '—'} |")
         lines += ["", f"![{c['figure']}]({c['figure']}.png)", ""]
+        if any(r.get("fem3d_drifting") for r in c["rows"]):
+            lines += [f"Along the drifting 3D point's track (distance rolled and end-to-end "
+                      f"chord against time, both models from rest):", "",
+                      f"![{c['figure']} tracks]({c['figure']}_tracks.png)", ""]
     if not any(c["fem3d_mesh"] for c in cases):
         lines += ["3D values: the runs stored in `validation/reference_3d.toml` (its `command`"
                   " and `note` per point say how each was measured); rerun them here with "
@@ -275,6 +279,9 @@ def plot_case(c: dict, out: Path) -> Path:
     if drift:
         ax.plot(*zip(*drift), "s", mfc="none", color="C2",
                 label="fem3d drifting: its speed over its run's last 0.5 s")
+        ax.plot([d[0] for d in drift], [1e3 * r["track_speed"] for r in c["rows"]
+                                        if r.get("fem3d_drifting")], "o", mfc="none",
+                color="C0", label="rod model over the same 0.5 s, from rest")
     vs = [1e3 * r.get("rod_section_viscosity_steady_velocity", math.nan) for r in c["rows"]]
     if any(math.isfinite(v) for v in vs):
         ax.plot(x, vs, "D", mfc="none", label="rod, finite law + 3D section couples")
@@ -285,6 +292,40 @@ def plot_case(c: dict, out: Path) -> Path:
     ax.legend(fontsize=8)
     fig.tight_layout()
     path = out / f"{c['figure']}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    drifting = [(xi, r["track_series"]) for xi, r in zip(x, c["rows"])
+                if r.get("fem3d_drifting")]
+    if drifting:
+        plot_tracks(c["figure"], key, c["rows"][0]["unit"], drifting, out)
+    return path
+
+
+def plot_tracks(figure: str, key: str, unit: str, drifting, out: Path) -> Path:
+    """Distance rolled and end-to-end chord against time, rod model and the drifting 3D
+    point's track, for each such row (value, series of track_difference)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
+    for k, (xi, sr) in enumerate(drifting):
+        t = sr["time"]
+        for a, name in zip(ax, ("distance", "chord")):
+            a.plot(t, [1e3 * v for v in sr[name]], "-", color=f"C{k}",
+                   label=f"rod model, {key} = {xi:g} {unit}")
+            a.plot(t, [1e3 * v for v in sr[f"reference_{name}"]], "s", ms=3, mfc="none",
+                   color=f"C{k}", label=f"3D track, {key} = {xi:g} {unit}")
+    ax[0].set_ylabel("distance rolled (mm)")
+    ax[1].set_ylabel("end-to-end chord on the ground (mm)")
+    for a in ax:
+        a.set_xlabel("time (s)")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    fig.suptitle(f"{figure}: the rod model along the 3D runs that do not settle", fontsize=9)
+    fig.tight_layout()
+    path = out / f"{figure}_tracks.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
