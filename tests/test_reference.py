@@ -313,13 +313,15 @@ def test_the_report_compares_the_rod_model_along_a_drifting_3d_track(tmp_path):
            "fem3d_steady_velocity": ref.velocity, "rod_vs_fem3d": math.nan,
            "fem3d_source": ref.label(), "fem3d_unstable": False, "fem3d_drifting": True,
            "track_until": 2.0, "track_distance": 0.04, "track_curl": 0.05,
-           "track_speed": 7.2e-3, "track_reference_speed": 7.1e-3, "rod_status": "steady-state"}
+           "track_speed": 7.2e-3, "track_reference_speed": 7.1e-3, "track_half_time": 1.5,
+           "track_reference_half_time": 1.4, "rod_status": "steady-state"}
     case = {"figure": "fig13", "scene": "light-angle", "key": "rod.length", "paper": "p",
             "targeted": True, "fem3d_mesh": None, "rows": [row]}
     text = markdown([case], quick=False)
     assert "| drifts |" in text
-    assert ("along its track to 2 s the rod model's distance is within 4.00% and its curl "
-            "within 5.00%, speed over the last 0.5 s 7.2 against 7.1 mm/s") in text
+    assert ("3D drifts (no steady speed); along the 3D track to 2 s the rod model's "
+            "distance is within 4.00% and its curl within 5.00%, its chord half-way at "
+            "1.5 s against 1.4 s, speed over the last 0.5 s 7.2 against 7.1 mm/s") in text
     assert "fig13_tracks.png" in text
     # the track against itself: no difference, and the tracks' plot is written
     tr = ref.track
@@ -330,5 +332,27 @@ def test_the_report_compares_the_rod_model_along_a_drifting_3d_track(tmp_path):
     d = track_difference(tr["time"], x, ref.scene, tr)
     assert d["distance"] < 1e-12 and d["curl"] < 1e-12
     assert d["speed"] == pytest.approx(d["reference_speed"], rel=1e-12)
+    assert d["half_time"] == pytest.approx(d["reference_half_time"], rel=1e-12)
     plot_case(dict(case, rows=[dict(row, track_series=d["series"])]), tmp_path)
     assert (tmp_path / "fig13_tracks.png").stat().st_size > 10_000
+
+
+def test_track_half_time_is_when_the_chord_passes_half_way():
+    """validation.compare.track_difference's half-times on a chord falling linearly from
+    19 to 1 mm over 2 s (half-way, 10 mm, at 1 s) and the same fall 0.2 s later (1.2 s),
+    both sampled every 0.1 s: linear interpolation gives them exactly."""
+    from validation.compare import track_difference
+
+    scene = with_updates(builtin_scene("light-angle"), {"rod.length": "19 mm"})
+    t = np.linspace(0.0, 2.0, 21)
+    chord = 19e-3 - 9e-3 * t
+    track = {"time": t, "distance": 1e-3 * t, "chord": chord}
+    late = np.clip(19e-3 - 9e-3 * (t - 0.2), None, 19e-3)
+    line = np.linspace(-0.5, 0.5, 11)
+    x = np.zeros((len(t), 11, 3))
+    x[:, :, 0] = line * late[:, None]
+    x[:, :, 1] = 1e-3 * t[:, None]
+    d = track_difference(t, x, scene, track)
+    assert d["reference_half_time"] == pytest.approx(1.0, abs=1e-12)
+    assert d["half_time"] == pytest.approx(1.2, abs=1e-12)
+    assert d["distance"] < 1e-12

@@ -45,6 +45,9 @@ def track_difference(t, centreline, scene: Scene, track: dict, window: float = 0
       rod has curled in (rod length minus its chord) at the common end;
     - speed, reference_speed: each run's over the last ``window`` s before the common
       end (m/s);
+    - half_time, reference_half_time: when each run's chord first passes half-way
+      from the track's first chord to its last (s; nan if it does not): when the curl
+      (or a fold) happens, which the largest differences above mix with how far;
     - series: both runs at the track's times (time, distance, chord and the track's
       reference_distance, reference_chord; lists, SI), for a plot.
     """
@@ -58,11 +61,23 @@ def track_difference(t, centreline, scene: Scene, track: dict, window: float = 0
     mine = shape_track(t, centreline, scene, times)
     d_ref, c_ref = track["distance"][keep], track["chord"][keep]
     curl = scene.rod.length - c_ref[-1]
+    half = 0.5 * (c_ref[0] + c_ref[-1])
+
+    def half_time(chord):  # linear between the two records around the crossing
+        side = (chord - half) * np.sign(c_ref[0] - c_ref[-1])
+        k = np.flatnonzero(side <= 0)
+        if len(k) == 0 or k[0] == 0 or c_ref[0] == c_ref[-1]:
+            return math.nan
+        i = k[0]
+        return float(times[i - 1] + (times[i] - times[i - 1]) * side[i - 1]
+                     / (side[i - 1] - side[i]))
+
     return {"until": float(times[-1]),
             "distance": float(np.max(np.abs(mine["distance"] - d_ref)) / d_ref[-1]),
             "curl": float(np.max(np.abs(mine["chord"] - c_ref)) / curl) if curl > 0 else math.nan,
             "speed": end_speed(times, mine["distance"], window),
             "reference_speed": end_speed(times, d_ref, window),
+            "half_time": half_time(mine["chord"]), "reference_half_time": half_time(c_ref),
             "series": {"time": times.tolist(), "distance": mine["distance"].tolist(),
                        "chord": mine["chord"].tolist(), "reference_distance": d_ref.tolist(),
                        "reference_chord": c_ref.tolist()}}

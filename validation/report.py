@@ -79,7 +79,7 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
 
     from .compare import relative_difference
 
-    tracks: dict[int, dict] = {}  # row -> the rod model against a drifting 3D point
+    tracks: dict[int, dict] = {}  # row -> the rod model along the stored 3D track
     scene = builtin_scene(case.scene)
     if quick:
         scene = with_updates(scene, QUICK)
@@ -87,6 +87,7 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
     base = run_map(scene, [axis], progress=progress)
     fine = run_map(refined(scene), [axis], progress=progress)
     scenes = map_scenes(scene, [axis])
+    refs = [None] * len(scenes)  # the stored 3D points (none when fem3d runs here)
     if fem_mesh:
         from fem3d.simulate import simulate as simulate_fem
 
@@ -102,10 +103,11 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
         refs = [reference_for(s, points) for s in scenes]
         fem = [(ref.velocity, f"{ref.label()}, stored {ref.date}", ref.unstable)
                if ref else (math.nan, "", False) for ref in refs]
-        # a 3D point without a steady speed that kept changing shape: the rod model
-        # runs the same time from the same start and is compared along the 3D's track
+        # a 3D point stored with its track (one that kept changing shape, or took long
+        # to settle): the rod model runs the same time from the same start and is
+        # compared along it
         for i, ref in enumerate(refs):
-            if ref and ref.drifting:
+            if ref and ref.track is not None:
                 tracks[i] = rod_along_track(scenes[i], ref.track, quick, progress)
     solved = {} if solved is None else solved
     rows = []
@@ -146,7 +148,7 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             "fem3d_unstable": unstable,  # the 3D rod ran away: no velocity to compare
             "rod_vs_fem3d": relative_difference(v, v3),
             # the 3D rod kept changing shape: the rod model along its track instead
-            "fem3d_drifting": i in tracks,
+            "fem3d_drifting": bool(refs[i] and refs[i].drifting),
             **({f"track_{k}": x for k, x in tracks[i].items()} if i in tracks else {}),
             "section_viscosity": f_sv,
             "section_elasticity": g_sv,
@@ -179,6 +181,10 @@ def _pct(x: float) -> str:
     return "—" if not math.isfinite(x) else f"{100 * x:+.2f}%"
 
 
+def _s(x: float) -> str:
+    return "—" if not math.isfinite(x) else f"{x:.3g} s"
+
+
 def _mm(x: float) -> str:
     return "not run" if not math.isfinite(x) else f"{1e3 * x:.4g}"
 
@@ -209,13 +215,16 @@ def markdown(cases: list[dict], quick: bool) -> str:
         for r in c["rows"]:
             d = r["rod_vs_fem3d"]
             steady = r["rod_status"] in ("steady", "steady-state")
+            along = "" if "track_until" not in r else (
+                f"along the 3D track to {r['track_until']:.3g} s the rod model's distance is "
+                f"within {_pct(r['track_distance']).lstrip('+')} and its curl within "
+                f"{_pct(r['track_curl']).lstrip('+')}, its chord half-way at "
+                f"{_s(r.get('track_half_time', math.nan))} against "
+                f"{_s(r.get('track_reference_half_time', math.nan))}, speed over the last "
+                f"0.5 s {_mm(r['track_speed'])} against {_mm(r['track_reference_speed'])} mm/s")
             if r.get("fem3d_drifting"):
-                verdict = (f"3D drifts (no steady speed); along its track to "
-                           f"{r['track_until']:.3g} s the rod model's distance is within "
-                           f"{_pct(r['track_distance']).lstrip('+')} and its curl within "
-                           f"{_pct(r['track_curl']).lstrip('+')}, speed over the last 0.5 s "
-                           f"{_mm(r['track_speed'])} against {_mm(r['track_reference_speed'])} "
-                           "mm/s; the rod v column is the state the rod model settles in")
+                verdict = (f"3D drifts (no steady speed); {along}; the rod v column is the "
+                           "state the rod model settles in")
             elif r.get("fem3d_unstable"):
                 verdict = "3D unstable (runs away); " + (
                     "rod steady: the models disagree" if steady else "the rod too: agree")
@@ -231,6 +240,8 @@ def markdown(cases: list[dict], quick: bool) -> str:
                         "within target" if abs(dsv) <= TARGET else "OUTSIDE target")
                 if "not mesh-converged" in r["fem3d_source"]:
                     verdict += " (3D not mesh-converged)"
+            if along and not r.get("fem3d_drifting"):
+                verdict += f"; {along}"
             # a simulated point that is not steady reports its last window's velocity
             # (a solved steady state, "steady-state", is steady by construction)
             if not steady:
@@ -248,9 +259,9 @@ def markdown(cases: list[dict], quick: bool) -> str:
                          f"{_pct(r.get('rod_section_viscosity_vs_fem3d', math.nan))} | {verdict} | "
                          f"{r['fem3d_source'] or '—'} |")
         lines += ["", f"![{c['figure']}]({c['figure']}.png)", ""]
-        if any(r.get("fem3d_drifting") for r in c["rows"]):
-            lines += [f"Along the drifting 3D point's track (distance rolled and end-to-end "
-                      f"chord against time, both models from rest):", "",
+        if any("track_until" in r for r in c["rows"]):
+            lines += ["Along the stored 3D tracks (distance rolled and end-to-end chord "
+                      "against time, both models from the scene's start):", "",
                       f"![{c['figure']} tracks]({c['figure']}_tracks.png)", ""]
     if not any(c["fem3d_mesh"] for c in cases):
         lines += ["3D values: the runs stored in `validation/reference_3d.toml` (its `command`"
@@ -275,7 +286,7 @@ def plot_case(c: dict, out: Path) -> Path:
     if any(math.isfinite(v) for v in v3):
         ax.plot(x, v3, "s", label=f"fem3d ({c['fem3d_mesh'] or 'stored runs, finest mesh'})")
     drift = [(xi, 1e3 * r["track_reference_speed"]) for xi, r in zip(x, c["rows"])
-             if r.get("fem3d_drifting")]
+             if r.get("fem3d_drifting")]  # (a settled point with a track has its speed)
     if drift:
         ax.plot(*zip(*drift), "s", mfc="none", color="C2",
                 label="fem3d drifting: its speed over its run's last 0.5 s")
@@ -294,23 +305,22 @@ def plot_case(c: dict, out: Path) -> Path:
     path = out / f"{c['figure']}.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    drifting = [(xi, r["track_series"]) for xi, r in zip(x, c["rows"])
-                if r.get("fem3d_drifting")]
-    if drifting:
-        plot_tracks(c["figure"], key, c["rows"][0]["unit"], drifting, out)
+    tracked = [(xi, r["track_series"]) for xi, r in zip(x, c["rows"]) if "track_series" in r]
+    if tracked:
+        plot_tracks(c["figure"], key, c["rows"][0]["unit"], tracked, out)
     return path
 
 
-def plot_tracks(figure: str, key: str, unit: str, drifting, out: Path) -> Path:
-    """Distance rolled and end-to-end chord against time, rod model and the drifting 3D
-    point's track, for each such row (value, series of track_difference)."""
+def plot_tracks(figure: str, key: str, unit: str, tracked, out: Path) -> Path:
+    """Distance rolled and end-to-end chord against time, rod model and the stored 3D
+    track, for each row with one (value, series of track_difference)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
-    for k, (xi, sr) in enumerate(drifting):
+    for k, (xi, sr) in enumerate(tracked):
         t = sr["time"]
         for a, name in zip(ax, ("distance", "chord")):
             a.plot(t, [1e3 * v for v in sr[name]], "-", color=f"C{k}",
@@ -323,7 +333,7 @@ def plot_tracks(figure: str, key: str, unit: str, drifting, out: Path) -> Path:
         a.set_xlabel("time (s)")
         a.grid(alpha=0.3)
         a.legend(fontsize=7)
-    fig.suptitle(f"{figure}: the rod model along the 3D runs that do not settle", fontsize=9)
+    fig.suptitle(f"{figure}: the rod model along the stored 3D tracks", fontsize=9)
     fig.tight_layout()
     path = out / f"{figure}_tracks.png"
     fig.savefig(path, dpi=110)
