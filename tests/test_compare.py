@@ -135,22 +135,36 @@ def test_phototropic_start_agrees_with_the_3d_model():
     assert abs(per_radian[0] / per_radian[1] - 1) < 0.02
 
 
-def test_the_rod_model_curls_as_the_stored_3d_19mm_rod_does():
-    """The 19 mm rod under light at 60 deg has no steady speed in 3D: it rolls and keeps
-    curling in the ground plane (validation/reference_3d.toml, a drifting point with its
-    track). The rod model, run the same time from rest, must roll the same distance and
-    curl by the same amount along the whole track. Tolerance 10%: the coarse 3D mesh of
-    the track is itself 4-7% from its mesh limit in steady speed (8 mm: 4.3%, 13 mm:
-    7.2%; README, 3D points), plus margin. A rod model that did not curl in the plane
-    would miss the curl by ~100%."""
+def test_the_rod_model_curls_and_folds_as_the_stored_3d_19mm_rod_does():
+    """The 19 mm rod under light at 60 deg: in 3D (validation/reference_3d.toml, its
+    point's track) it rolls, keeps curling in the ground plane and, at ~3.9 s, folds
+    into a U standing on its middle. The rod model, run the same time from rest:
+    - before the fold (to 3 s) it rolls the same distance to 10% and curls in by the
+      same amount to 15%: the coarse 3D mesh is itself 4-7% from its mesh limit in
+      steady speed (8 mm: 4.3%, 13 mm: 7.2%; README), and the rod model's friction
+      regularisation moves its curl at 3 s by ~8% (slip speed 2 -> 0.5 mm/s: 4.54 ->
+      4.28 mm);
+    - it folds too, its chord passing half-way within 20% of the 3D's time: the same
+      regularisation moves the rod model's fold from 4.0 to 5.1 s (slip speed 4 to
+      0.5 mm/s), 27%.
+    A rod model that did not curl in the plane, or did not fold, fails both."""
+    import numpy as np
+
     from rodmodel.scene import builtin_scene, with_updates
     from validation.reference import reference_for
     from validation.report import rod_along_track
 
     scene = with_updates(builtin_scene("light-angle"), {"rod.length": "19 mm"})
     ref = reference_for(scene)
-    assert ref is not None and ref.drifting
+    assert ref is not None and ref.track is not None
     d = rod_along_track(scene, ref.track)
     assert d["until"] == pytest.approx(ref.track["time"][-1])
-    assert d["distance"] < 0.10 and d["curl"] < 0.10
-    assert d["speed"] == pytest.approx(d["reference_speed"], rel=0.10)
+    sr = {k: np.asarray(v) for k, v in d["series"].items()}
+    pre = sr["time"] <= 3.0 + 1e-9
+    dist = np.max(np.abs(sr["distance"] - sr["reference_distance"])[pre])
+    chord = np.max(np.abs(sr["chord"] - sr["reference_chord"])[pre])
+    end = np.flatnonzero(pre)[-1]
+    assert dist / sr["reference_distance"][end] < 0.10
+    assert chord / (19e-3 - sr["reference_chord"][end]) < 0.15
+    assert sr["reference_chord"][-1] < 0.5 * 19e-3  # the 3D track holds the fold
+    assert d["half_time"] == pytest.approx(d["reference_half_time"], rel=0.20)
