@@ -299,19 +299,25 @@ def test_the_report_says_where_the_3d_rod_runs_away():
     assert "rod steady: the models disagree" in text
 
 
-def test_the_report_compares_the_rod_model_along_a_drifting_3d_track(tmp_path):
-    """A stored drifting point (the 19 mm rod keeps curling in 3D, no steady speed)
-    gives the report no velocity but the rod model along its track: the verdict says
-    how far apart the two are and over what time, and a plot shows both tracks."""
+def test_the_report_compares_the_rod_model_along_a_3d_track(tmp_path):
+    """A stored point with its track (the 19 mm rod: it curls and folds before it
+    settles) has the rod model compared along it. Stored as drifting (no steady speed)
+    the report gives no velocity, only the track; settled, both. The verdict says how
+    far apart the two are and over what time, and a plot shows both tracks."""
+    import dataclasses
+
     from validation.compare import track_difference
     from validation.report import markdown, plot_case
 
     ref = reference_for(with_updates(builtin_scene("light-angle"), {"rod.length": "19 mm"}))
-    assert ref is not None and ref.drifting and "drifting" in ref.label()
+    assert ref is not None and ref.track is not None and ref.has_velocity
+    drift = dataclasses.replace(ref, drifting=True, settled=False, steady_velocity=math.nan)
+    assert "drifting" in drift.label() and not drift.has_velocity
+    assert math.isnan(drift.velocity)
     row = {"rod.length": 19.0, "unit": "mm", "rod_steady_velocity": 6.6e-4,
            "rod_refined_steady_velocity": 6.6e-4, "rod_numerical_error": 0.0,
-           "fem3d_steady_velocity": ref.velocity, "rod_vs_fem3d": math.nan,
-           "fem3d_source": ref.label(), "fem3d_unstable": False, "fem3d_drifting": True,
+           "fem3d_steady_velocity": drift.velocity, "rod_vs_fem3d": math.nan,
+           "fem3d_source": drift.label(), "fem3d_unstable": False, "fem3d_drifting": True,
            "track_until": 2.0, "track_distance": 0.04, "track_curl": 0.05,
            "track_speed": 7.2e-3, "track_reference_speed": 7.1e-3, "track_half_time": 1.5,
            "track_reference_half_time": 1.4, "rod_status": "steady-state"}
@@ -323,6 +329,12 @@ def test_the_report_compares_the_rod_model_along_a_drifting_3d_track(tmp_path):
             "distance is within 4.00% and its curl within 5.00%, its chord half-way at "
             "1.5 s against 1.4 s, speed over the last 0.5 s 7.2 against 7.1 mm/s") in text
     assert "fig13_tracks.png" in text
+    settled = dict(row, fem3d_drifting=False, fem3d_steady_velocity=ref.velocity,
+                   rod_vs_fem3d=6.6e-4 / ref.velocity - 1, fem3d_source=ref.label())
+    text = markdown([dict(case, rows=[settled])], quick=False)
+    assert "| drifts |" not in text
+    assert ("OUTSIDE target (3D not mesh-converged); along the 3D track to 2 s the rod "
+            "model's distance is within 4.00%") in text
     # the track against itself: no difference, and the tracks' plot is written
     tr = ref.track
     line = np.linspace(-9.5e-3, 9.5e-3, 21)
