@@ -142,11 +142,12 @@ def test_the_rod_model_curls_and_folds_as_the_stored_3d_19mm_rod_does():
     - before the fold (to 3 s) it rolls the same distance to 10% and curls in by the
       same amount to 15%: the coarse 3D mesh is itself 4-7% from its mesh limit in
       steady speed (8 mm: 4.3%, 13 mm: 7.2%; README), and the rod model's friction
-      regularisation moves its curl at 3 s by ~8% (slip speed 2 -> 0.5 mm/s: 4.54 ->
+      regularisation moves its curl at 3 s by ~6% (slip speed 2 -> 0.5 mm/s: 4.54 ->
       4.28 mm);
     - it folds too, its chord passing half-way within 20% of the 3D's time: the same
-      regularisation moves the rod model's fold from 4.0 to 5.1 s (slip speed 4 to
-      0.5 mm/s), 27%.
+      regularisation moves the rod model's fold from 4.1 to 5.1 s (slip speed 4 to
+      0.5 mm/s), 24%.
+    Measured 2026-12-15: distance 4.0%, curl 10.2%, half-way 4.52 against 3.92 s.
     A rod model that did not curl in the plane, or did not fold, fails both."""
     import numpy as np
 

@@ -5,7 +5,6 @@ import json
 import math
 
 import numpy as np
-
 import pytest
 
 from figures import FIGURES, make
