@@ -78,8 +78,9 @@ def velocity_curve(name: str, scene_name: str, vary: str, xlabel: str, out: Path
     # is another state, not the rolling of the others: say so beside the point
     radius = np.array([with_updates(s, {axis.key: axis.setting(a)}).rod.radius
                        for a in axis.values])
-    lifted = settled & (np.asarray(ds["lift"]) > 2 * radius)
-    for xi, vi, li, ai in zip(x[lifted], v[lifted], np.asarray(ds["lift"])[lifted],
+    lift = np.asarray(ds["lift"])
+    lifted = settled & (lift > 2 * radius)
+    for xi, vi, li, ai in zip(x[lifted], v[lifted], lift[lifted],
                               np.asarray(ds["rolling_direction_angle"])[lifted]):
         ax.annotate(f"rod stands up\n(lift {1e3 * li:.2g} mm,\ntoward {np.degrees(ai):.0f}°)",
                     (xi, vi), textcoords="offset points", xytext=(0, 8), ha="center",

@@ -134,22 +134,22 @@ def _point(d: dict, where: str) -> ReferencePoint:
     for key in ("settled", "mesh_converged"):
         if not isinstance(d[key], bool):
             raise SceneError(f"{where}.{key}: true or false, got {d[key]!r}")
-    extra = math.nan
-    if "extrapolated_velocity" in d:
-        extra = to_si(d["extrapolated_velocity"], "m/s", f"{where}.extrapolated_velocity")
-        if not extra > 0:
-            raise SceneError(f"{where}.extrapolated_velocity: must be > 0, got "
-                             f"{d['extrapolated_velocity']!r}")
-    radius = math.nan
-    if "radius_of_curvature" in d:
-        radius = to_si(d["radius_of_curvature"], "m", f"{where}.radius_of_curvature")
-        if not radius > 0:
-            raise SceneError(f"{where}.radius_of_curvature: must be > 0, got "
-                             f"{d['radius_of_curvature']!r}")
+    extra = _optional_positive(d, "extrapolated_velocity", "m/s", where)
+    radius = _optional_positive(d, "radius_of_curvature", "m", where)
     return ReferencePoint(scene, dict(d["set"]), str(d["mesh"]), int(d["hex"]), v,
                           d["settled"], d["mesh_converged"], str(d["date"]),
                           str(d["command"]), str(d.get("note", "")), extra, unstable, radius,
                           drifting, track)
+
+
+def _optional_positive(d: dict, key: str, unit: str, where: str) -> float:
+    """An optional positive quantity of a point in SI (nan where it is not given)."""
+    if key not in d:
+        return math.nan
+    x = to_si(d[key], unit, f"{where}.{key}")
+    if not x > 0:
+        raise SceneError(f"{where}.{key}: must be > 0, got {d[key]!r}")
+    return x
 
 
 def _track(t: object, where: str) -> dict:
