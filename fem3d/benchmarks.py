@@ -260,7 +260,7 @@ def static_shapes(meshes=("coarse", "medium"), amplitudes=(-0.01, -0.1, -0.19),
         for law in ("linear", "finite"):
             r = simulate_rod(with_updates(scene, {
                 "rod_model.section_law": law, "rod_model.n_elements": 80,
-                "rod_model.integrator": "kvaerno3"}))
+                "rod_model.integrator": "kvaerno3_reduced"}))
             report(f"rod {law}", r.x)
         for mesh in meshes:
             report(f"fem3d {mesh}", simulate_fem(with_updates(scene, {"fem3d.mesh": mesh})).x)

@@ -159,17 +159,10 @@ ROS34PW2 = _transformed_tableau(
     b_hat=[0.37810903145819369, -0.096042292212423178, 0.5, 0.2179332607542295])
 
 
-class RosenbrockW(diffrax.AbstractAdaptiveSolver):
-    """Linearly implicit Rosenbrock–W method ROS34PW2 for states (n_blocks, width) with
-    a block-tridiagonal Jacobian.
-
-    Why: an ESDIRK step (Kvaerno3) solves 3 nonlinear stages by Newton, each iteration
-    with a fresh Jacobian (3 W JVPs, ~95% of the cost); a Rosenbrock step builds one
-    Jacobian and one factorisation and does 4 linear solves. It has no Newton iteration
-    to absorb nonlinearity, though: on the real-density rod (stiffness ratio ~1e7 per
-    step) its steps shrink ~10x (measurements in `make_solver`).
-
-    Dense output: cubic Hermite from f at both ends of the step."""
+class _BlockSolver(diffrax.AbstractAdaptiveSolver):
+    """What the rod's two solvers of our own share: third order, states (n_blocks,
+    width) with a block-tridiagonal Jacobian, no state between steps, cubic Hermite
+    dense output from f at both ends of a step."""
 
     n_blocks: int = eqx.field(static=True)
     width: int = eqx.field(static=True)
@@ -185,6 +178,17 @@ class RosenbrockW(diffrax.AbstractAdaptiveSolver):
 
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
+
+
+class RosenbrockW(_BlockSolver):
+    """Linearly implicit Rosenbrock–W method ROS34PW2 for states (n_blocks, width) with
+    a block-tridiagonal Jacobian.
+
+    Why: an ESDIRK step (Kvaerno3) solves 3 nonlinear stages by Newton, each iteration
+    with a fresh Jacobian (3 W JVPs, ~95% of the cost); a Rosenbrock step builds one
+    Jacobian and one factorisation and does 4 linear solves. It has no Newton iteration
+    to absorb nonlinearity, though: on the real-density rod (stiffness ratio ~1e7 per
+    step) its steps shrink ~10x (measurements in `make_solver`)."""
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         tab = ROS34PW2
@@ -228,12 +232,156 @@ class RosenbrockW(diffrax.AbstractAdaptiveSolver):
         return y1, y_error, dense_info, None, diffrax.RESULTS.successful
 
 
-def make_solver(name: str, n_blocks: int, width: int, newton: str = "newton"):
-    """The diffrax solver for `name`: 'ros34pw2' (linearly implicit), or an ESDIRK
-    ('kvaerno3', 'kvaerno5', 'implicit_euler') whose stages are solved by `newton`
-    ('chord', 'newton', 'verychord') with the block-tridiagonal linear solve."""
+# Kvaerno3 (Kvaerno, BIT 44, 2004), as diffrax tabulates it: ESDIRK 3(2), 4 stages, the
+# first explicit, L-stable and stiffly accurate (y1 is the last stage).
+_KG = 0.43586652150
+KVAERNO3 = dict(
+    gamma=_KG,
+    a=np.array([[0, 0, 0, 0],
+                [_KG, 0, 0, 0],
+                [(-4 * _KG**2 + 6 * _KG - 1) / (4 * _KG), (1 - 2 * _KG) / (4 * _KG), 0, 0],
+                [(6 * _KG - 1) / (12 * _KG), -1 / ((24 * _KG - 12) * _KG),
+                 (-6 * _KG**2 + 6 * _KG - 1) / (6 * _KG - 3), 0]]),
+    c=np.array([0.0, 2 * _KG, 1.0, 1.0]),
+    # the stage rate's first guess: a convex combination of the earlier stages' rates
+    predictor=np.array([[0, 0, 0, 0], [1.0, 0, 0, 0],
+                        [1 - 1 / (2 * _KG), 1 / (2 * _KG), 0, 0],
+                        [(-4 * _KG**2 + 6 * _KG - 1) / (4 * _KG),
+                         (1 - 2 * _KG) / (4 * _KG), _KG, 0]]),
+)
+KVAERNO3["b"] = KVAERNO3["a"][3] + np.array([0, 0, 0, _KG])
+# the embedded 2nd-order solution is the third stage's state
+KVAERNO3["b_error"] = KVAERNO3["b"] - np.array([*KVAERNO3["a"][2][:2], _KG, 0])
+
+
+class KinematicESDIRK(_BlockSolver):
+    """Kvaerno3 whose Newton iterations eliminate the kinematic rows, for states
+    (n_blocks, width) with a block-tridiagonal Jacobian.
+
+    The rows of ``kinematic_columns`` (positions and quaternions, P) have rates
+    ``kinematic_rates(y)`` (n_blocks, |P|) that depend only on their own block row
+    (dx/dt = v, dq/dt = q (x) omega / 2): their Jacobian J_P is block diagonal and
+    cheap. A stage z = Z + h gamma f(z) is solved by Newton on
+    (I - h gamma J) dz = -F with dz_P eliminated,
+
+        dz_P = A^-1 (-F_P + h gamma J_PD dz_D),     A = I - h gamma J_PP (per row),
+        [I - h gamma (J_DD + h gamma J_DP A^-1 J_PD)] dz_D = -F_D - h gamma J_DP A^-1 F_P,
+
+    exactly the iterates of full Newton. Why: the Schur complement on the dynamic
+    columns D (velocities, angular velocities) is block tridiagonal of width |D|, so its
+    blocks take 3 |D| Jacobian products of f (each along a tangent whose P part follows
+    from its D part) instead of 3 W, and its block LU works on |D| x |D| blocks: for the
+    rod 18 + 1 products instead of 39 and 6 x 6 blocks instead of 13 x 13, the cost of
+    an iteration (diffrax's Kvaerno3 rebuilds the full Jacobian at every iteration).
+
+    A stage converges when its update is below ``kappa`` of the step tolerances (rms,
+    scaled by atol + rtol |z|); a stage that diverges or takes more than ``max_iterations``
+    rejects the step (its error is inf, so the controller shrinks it)."""
+
+    kinematic_columns: tuple = eqx.field(static=True)
+    kinematic_rates: Any = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    kappa: float = eqx.field(static=True, default=0.1)
+    max_iterations: int = eqx.field(static=True, default=10)
+
+    def _kinematic_jacobian(self, z):
+        """J_P per block row, (n_blocks, |P|, width): the kinematic rates are row-local,
+        so one product per column (every row seeded at once) gives all of it."""
+        w = self.width
+        seeds = jnp.broadcast_to(jnp.eye(w)[:, None, :], (w, self.n_blocks, w))
+        cols = jax.vmap(lambda s: jax.jvp(self.kinematic_rates, (z,), (s,))[1])(seeds)
+        return jnp.moveaxis(cols, 0, -1)
+
+    def newton_update(self, f, Z, z, hg):
+        """The Newton update dz, (n_blocks, width), of the stage residual F = z - Z -
+        hg f(z) at z: the solution of (I - hg J(z)) dz = -F, by the elimination of the
+        class doc."""
+        nb, w = self.n_blocks, self.width
+        P = np.asarray(self.kinematic_columns)
+        D = np.setdiff1d(np.arange(w), P)
+        seeds_D = tridiagonal_seeds(nb, len(D))  # (3 |D|, nb, |D|)
+
+        def tangent(t_D, t_P):
+            return jnp.zeros(t_D.shape[:-1] + (w,)).at[..., D].set(t_D).at[..., P].set(t_P)
+
+        fz, jvp = jax.linearize(f, z)
+        F = z - Z - hg * fz
+        JP = self._kinematic_jacobian(z)
+        A_inv = jnp.linalg.inv(jnp.eye(len(P)) - hg * JP[:, :, P])
+        A_inv_JPD = jnp.einsum("nij,njk->nik", A_inv, JP[:, :, D])
+        rhs_P = jnp.einsum("nij,nj->ni", A_inv, -F[:, P])
+        # the Schur complement's columns: tangents whose P part follows from their D part
+        t_P = hg * jnp.einsum("nij,snj->sni", A_inv_JPD, seeds_D)
+        tangents = jnp.concatenate([tangent(seeds_D, t_P),
+                                    tangent(jnp.zeros((1, nb, len(D))), rhs_P[None])])
+        products = jax.vmap(jvp)(tangents)[:, :, D]
+        lu = block_lu(*tridiagonal_blocks(seeds_D - hg * products[:-1], nb, len(D)))
+        dz_D = block_lu_solve(lu, -F[:, D] + hg * products[-1])
+        return tangent(dz_D, rhs_P + hg * jnp.einsum("nij,nj->ni", A_inv_JPD, dz_D))
+
+    def _newton(self, f, Z, z, hg):
+        """Solve z = Z + hg f(z) from the guess z; returns (z, converged, iterations)."""
+
+        def iteration(carry):
+            z, _, prev, it, _ = carry
+            dz = self.newton_update(f, Z, z, hg)
+            z = z + dz
+            size = jnp.sqrt(jnp.mean((dz / (self.atol + self.rtol * jnp.abs(z)))**2))
+            size = jnp.where(jnp.isfinite(size), size, jnp.inf)
+            # Newton contracts; an update that grows will not converge
+            diverged = (it > 0) & (size > 2.0 * prev)
+            return z, size, size, it + 1, diverged
+
+        def unfinished(carry):
+            _, size, _, it, diverged = carry
+            return (size > self.kappa) & (it < self.max_iterations) & ~diverged
+
+        z, size, _, its, _ = jax.lax.while_loop(
+            unfinished, iteration, (z, jnp.inf, jnp.inf, 0, False))
+        return z, size <= self.kappa, its
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        tab = KVAERNO3
+        h = t1 - t0
+        hg = h * tab["gamma"]
+        f = lambda t, y: terms.vf(t, y, args)  # noqa: E731
+        a, c, pred = (jnp.asarray(tab[k]) for k in ("a", "c", "predictor"))
+        k = jnp.zeros((4,) + y0.shape).at[0].set(f(t0, y0))
+
+        def stage(i, carry):
+            k, ok = carry
+            Z = y0 + h * jnp.tensordot(a[i], k, 1)
+            guess = Z + hg * jnp.tensordot(pred[i], k, 1)
+            ti = t0 + c[i] * h
+            z, converged, _ = self._newton(lambda y: f(ti, y), Z, guess, hg)
+            # the stage's rate from the implicit relation itself (not f(z) again): the
+            # stiff components' rates then are consistent with the solved states
+            return k.at[i].set((z - Z) / hg), ok & converged
+
+        k, ok = jax.lax.fori_loop(1, 4, stage, (k, True))
+        y1 = y0 + h * jnp.tensordot(jnp.asarray(tab["b"]), k, 1)
+        y_error = h * jnp.tensordot(jnp.asarray(tab["b_error"]), k, 1)
+        ok = ok & jnp.all(jnp.isfinite(y1))
+        y_error = jnp.where(ok, y_error, jnp.inf)
+        dense_info = dict(y0=y0, y1=y1, k0=h * k[0], k1=h * k[3])
+        return y1, y_error, dense_info, None, diffrax.RESULTS.successful
+
+
+def make_solver(name: str, n_blocks: int, width: int, newton: str = "newton",
+                kinematics=None, rtol: float = 1e-4, atol: float = 1e-4):
+    """The diffrax solver for `name`: 'ros34pw2' (linearly implicit), 'kvaerno3_reduced'
+    (`KinematicESDIRK`; ``kinematics`` = (kinematic columns, their row-local rates),
+    Newton to rtol, atol), or an ESDIRK of diffrax ('kvaerno3', 'kvaerno5',
+    'implicit_euler') whose stages are solved by `newton` ('chord', 'newton',
+    'verychord') with the block-tridiagonal linear solve."""
     if name == "ros34pw2":  # no root finder
         return RosenbrockW(n_blocks, width)
+    if name == "kvaerno3_reduced":
+        if kinematics is None:
+            raise ValueError("kvaerno3_reduced needs the state's kinematic columns")
+        columns, rates = kinematics
+        return KinematicESDIRK(n_blocks, width, tuple(columns), rates, rtol, atol)
     linsolve = BlockTridiagonal(n_blocks, width)
     # ROS34PW2 is the default. Measured (light-angle, 1 s from rest, median of 3, idle
     # 2-core machine, `python -m validation.bench_rod`): mass-scaled density 1.1e6, 30
@@ -276,18 +424,27 @@ DT_MIN = 1e-9  # smallest step, in units of the scene's reference time
 
 
 class SnapToOutputs(diffrax.AbstractAdaptiveStepSizeController):
-    """Wraps a step-size controller: a proposed step that would end just short of an
-    output time (by less than 1e-6 of its length) is stretched to end on it.
+    """Wraps a step-size controller so that landing on the output times does not shrink
+    the steps: a proposed step that would end short of the next output by less than
+    ``STRETCH`` of its length is stretched to end on it, and after an accepted step that
+    was cut short (to land on an output) the next proposal is at least the one that the
+    cut step came from.
 
-    Why: ClipStepSizeController(step_ts=...) would follow such a step with a sliver of a
-    few ulps to land on the output, and the PID's next proposal (a few slivers long)
-    falls below dtmin, which fails the solve (diffrax 0.7.2). It happened starting a
-    chunk at an exact equilibrium (zero error estimate: every step grows by factormax
-    from a first step that divides the output interval): a steady state restarted with
-    `simulate(scene, initial=...)` stopped with a false blow-up."""
+    Why: ClipStepSizeController(step_ts=...) alone cuts the step that crosses an output,
+    and the PID proposes the next one from the cut step's small error, growing it only
+    by its factor; in steady rolling every output interval then took two steps
+    (Kvaerno3 at the real density: 10 steps per 0.05 s where stepping freely takes ~12
+    ms steps). And a step that ended a few ulps short of an output was followed by a
+    sliver whose proposal fell below dtmin, which failed the solve (diffrax 0.7.2: a
+    steady state restarted with `simulate(scene, initial=...)` stopped with a false
+    blow-up)."""
 
     inner: diffrax.AbstractAdaptiveStepSizeController
     ts: Any  # (n,) increasing output times
+
+    # a step stretched by 10% has ~1.1^3 = 1.33x the error the controller aimed at
+    # (its safety factor, 0.9, and the PI's memory aim well below the tolerance)
+    STRETCH: ClassVar[float] = 0.1
 
     @property
     def rtol(self):
@@ -305,25 +462,32 @@ class SnapToOutputs(diffrax.AbstractAdaptiveStepSizeController):
         return SnapToOutputs(self.inner.wrap(direction), self.ts)
 
     def _snap(self, t0, t1):
-        i = jnp.clip(jnp.searchsorted(self.ts, t1), 0, len(self.ts) - 1)
-        gap = self.ts[i] - t1
-        return jnp.where((gap > 0) & (gap < 1e-6 * (t1 - t0)), self.ts[i], t1)
+        i = jnp.clip(jnp.searchsorted(self.ts, t0, side="right"), 0, len(self.ts) - 1)
+        left, step = self.ts[i] - t0, t1 - t0
+        stretch = (left > step) & (left <= (1.0 + self.STRETCH) * step)
+        return jnp.where(stretch, self.ts[i], t1)
 
     def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
         t1, state = self.inner.init(terms, t0, t1, y0, dt0, args, func, error_order)
-        return self._snap(t0, t1), state
+        return self._snap(t0, t1), (state, t1 - t0)
 
     def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order,
                         controller_state):
-        keep, next_t0, next_t1, jump, state, result = self.inner.adapt_step_size(
-            t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state)
+        inner_state, proposed = controller_state
+        keep, next_t0, next_t1, jump, inner_state, result = self.inner.adapt_step_size(
+            t0, t1, y0, y1_candidate, args, y_error, error_order, inner_state)
+        # an accepted step shorter than its proposal was cut to land on an output (or a
+        # jump): its small error says nothing against the proposal
+        cut = keep & (t1 - t0 < (1.0 - 1e-9) * proposed)
+        next_t1 = jnp.where(cut, next_t0 + jnp.maximum(next_t1 - next_t0, proposed), next_t1)
+        state = (inner_state, next_t1 - next_t0)
         return keep, next_t0, self._snap(next_t0, next_t1), jump, state, result
 
 
 @functools.lru_cache(maxsize=32)
 def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: float,
                atol: float, n_jumps: int, n_out: int, max_steps: int = 100_000,
-               newton: str = "newton", land_on_outputs: bool = True):
+               newton: str = "newton", land_on_outputs: bool = True, kinematics=None):
     """A jitted function integrating from t0 over n_out output intervals of length dt_out
     (all scaled time). Returns (ys (n_out, ...), ok flag, steps, rejected steps).
     Cached on the structure, so runs of scenes with the same structure compile once;
@@ -332,7 +496,7 @@ def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: f
     the steps' own states (exact velocities for the power budget) rather than the
     solver's interpolant; without it the steps are free (light-angle: 1,550 instead of
     2,076 steps, the same velocity to 6 digits), which batched maps use."""
-    solver = make_solver(integrator, n_blocks, width, newton)
+    solver = make_solver(integrator, n_blocks, width, newton, kinematics, rtol, atol)
     term = diffrax.ODETerm(vector_field)
 
     @jax.jit

@@ -356,6 +356,26 @@ def push_acceleration(t, p: RodParams):
     return jnp.sum(jnp.where(on[:, None], p.push_accel, 0.0), axis=0)
 
 
+def quaternion_rate(q, w, restore_rate):
+    """dq/dt = q (x) (0, omega) / 2 for body angular velocities w (n, 3), with a term
+    that restores |q| = 1 at ``restore_rate`` (1/s, or 1 per unit of scaled time)."""
+    dq = 0.5 * rot.multiply(q, jnp.concatenate([jnp.zeros(q.shape[:-1] + (1,)), w], axis=-1))
+    return dq + (1.0 - jnp.sum(q**2, axis=-1, keepdims=True)) * q * restore_rate
+
+
+# the state's kinematic columns (positions and quaternions), whose rates depend only on
+# their own row: what the integrator's reduced Newton solve eliminates
+KINEMATIC_COLUMNS = tuple(range(X.start, X.stop)) + tuple(range(Q.start, Q.stop))
+
+
+def kinematic_rates(y_s):
+    """The rates of `KINEMATIC_COLUMNS` in scaled units, (N+1, 7) from the scaled state
+    (N+1, W): dx/dt = v and the elements' quaternion rates (the last row has no element,
+    so its quaternion rate is 0). The same as those rows of `vector_field`."""
+    dq = quaternion_rate(y_s[:-1, Q], y_s[:-1, W], 1.0)
+    return jnp.concatenate([y_s[:, V], jnp.concatenate([dq, jnp.zeros((1, 4))])], axis=-1)
+
+
 def vector_field(t_s, y_s, p: RodParams):
     """d(state)/dt in scaled units (diffrax signature f(t, y, args))."""
     t = t_s * p.t_scale
@@ -378,9 +398,7 @@ def vector_field(t_s, y_s, p: RodParams):
     J = p.body_inertia
     dv = force / p.node_mass[:, None]
     dw = (couple - jnp.cross(w, J * w)) / J
-    # quaternion kinematics, with a restoring term that keeps |q| = 1
-    dq = 0.5 * rot.multiply(q_raw, jnp.concatenate([jnp.zeros((N, 1)), w], axis=-1))
-    dq = dq + (1.0 - jnp.sum(q_raw**2, axis=-1, keepdims=True)) * q_raw / p.t_scale
+    dq = quaternion_rate(q_raw, w, 1.0 / p.t_scale)
 
     dy = jnp.zeros_like(y)
     dy = dy.at[:, X].set(v).at[:, V].set(dv).at[:N, Q].set(dq).at[:N, W].set(dw)

@@ -205,13 +205,16 @@ class RodModelSettings:
                             "continuation from the rolling without it")
     n_elements: int = field(default=20, metadata=dict(doc="rod elements along the length"))
     integrator: str = field(default="ros34pw2", metadata=dict(
-        doc="'ros34pw2' (default: Rosenbrock-W, one Jacobian per step; ~4.5x faster on "
-            "the paper's mass-scaled rods), 'kvaerno3' (ESDIRK with Newton: faster at "
-            "real density, where the stiffness is ~1000x higher), 'kvaerno5', "
-            "'implicit_euler'"))
+        doc="'ros34pw2' (default: Rosenbrock-W, one Jacobian per step; fastest on "
+            "the paper's mass-scaled rods), 'kvaerno3_reduced' (ESDIRK 3(2) with Newton "
+            "on the dynamic rows, the kinematic ones eliminated: ~4x faster than "
+            "ros34pw2 at the real density, where the stiffness is ~1000x higher), "
+            "'kvaerno3' (diffrax's, the same method with Newton on the whole state: "
+            "2.5-4x slower), 'kvaerno5', 'implicit_euler'"))
     newton: str = field(default="newton", metadata=dict(
-        doc="root finder of the ESDIRK integrators' implicit stages (not used by "
-            "ros34pw2): 'newton' (a Jacobian per iteration, default), "
+        doc="root finder of diffrax's ESDIRK integrators' implicit stages (not used "
+            "by ros34pw2 or kvaerno3_reduced): 'newton' (a Jacobian per iteration, "
+            "default), "
             "'chord' (one per stage: ~25% faster on damped rolling, far slower on "
             "undamped or tight-tolerance runs), 'verychord' (one per step: fastest on "
             "smooth runs, far slower through stiff transients)"))
@@ -286,7 +289,7 @@ class Scene:
 
 _LIST_SECTIONS = {"stimulus": Source, "push": Push}
 _KINDS = ("light", "heat")
-_INTEGRATORS = ("kvaerno3", "kvaerno5", "implicit_euler", "ros34pw2")
+_INTEGRATORS = ("kvaerno3", "kvaerno3_reduced", "kvaerno5", "implicit_euler", "ros34pw2")
 _ROOT_FINDERS = ("chord", "newton", "verychord")
 _SECTION_LAWS = ("linear", "finite")
 

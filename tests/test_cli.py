@@ -57,11 +57,12 @@ def test_map_rejects_bad_vary_before_compute(capsys):
 
 def test_map_tiny(tmp_path, capsys):
     """A 2-point simulated map equals the single runs of its points (batching changes
-    nothing)."""
+    nothing; a map's steps are free, not landed on the outputs, so the single run is
+    stepped the same way)."""
     import xarray as xr
 
-    from rodmodel import simulate
     from rodmodel.scene import builtin_scene, with_updates
+    from rodmodel.simulation import simulate_batch
 
     sets = ["rod_model.n_elements=16", "run.duration='0.1 s'", "run.stop_when_steady=false"]
     # both scenes in one jax.vmap batch: each member as if run alone
@@ -72,9 +73,9 @@ def test_map_tiny(tmp_path, capsys):
     assert main(args) == 0
     ds = xr.open_dataset(tmp_path / "map.nc")
     assert (tmp_path / "map.csv").exists() and (tmp_path / "map.png").exists()
-    single = simulate(with_updates(builtin_scene("light-angle"), {
+    single = simulate_batch([with_updates(builtin_scene("light-angle"), {
         "rod_model.n_elements": 16, "run.duration": "0.1 s", "run.stop_when_steady": False,
-        "light.angle": "40 deg"}))
+        "light.angle": "40 deg"})], land_on_outputs=False)[0]
     v = float(ds["steady_velocity"].sel({"light.angle": 40.0}))
     assert abs(v - single.measures["steady_velocity"]) <= 1e-6 * abs(v)
 

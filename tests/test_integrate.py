@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from rodmodel import rod
-from rodmodel.integrate import (ROS34PW2, RosenbrockW, tridiagonal_blocks,
-                                tridiagonal_seeds)
+from rodmodel.integrate import (KVAERNO3, ROS34PW2, KinematicESDIRK, RosenbrockW,
+                                tridiagonal_blocks, tridiagonal_seeds)
 from rodmodel.scene import builtin_scene, with_updates
 
 jax.config.update("jax_enable_x64", True)
@@ -42,6 +42,91 @@ def test_ros34pw2_is_third_order_on_a_nonlinear_nonautonomous_problem():
         errors.append(float(np.max(np.abs(np.asarray(sol.ys[-1]) - _exact(t1, np.asarray(y0))))))
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all(orders[1:] > 2.8), (errors, orders)
+
+
+def _falling_pair(t, y, args):
+    """Rows [x, z, v, w] with kinematic x' = v, z' = z w (rates of their own row only)
+    and dynamic v' = 2 x^3, w' = -2 t w^2: x = 1/(c - t), v = x^2 (c = 1/x0),
+    w = 1/(t^2 + 1/w0), z = z0 exp(sqrt(w0) atan(t sqrt(w0)))."""
+    return jnp.stack([y[:, 2], y[:, 1] * y[:, 3], 2.0 * y[:, 0] ** 3,
+                      -2.0 * t * y[:, 3] ** 2], axis=1)
+
+
+def _falling_pair_kinematics(y):
+    return jnp.stack([y[:, 2], y[:, 1] * y[:, 3]], axis=1)
+
+
+def _falling_pair_exact(t, y0):
+    x0, z0, w0 = y0[:, 0], y0[:, 1], y0[:, 3]
+    x = 1.0 / (1.0 / x0 - t)
+    w = 1.0 / (t**2 + 1.0 / w0)
+    z = z0 * np.exp(np.sqrt(w0) * np.arctan(t * np.sqrt(w0)))
+    return np.stack([x, z, x**2, w], axis=1)
+
+
+def test_kinematic_esdirk_is_third_order_on_a_nonlinear_nonautonomous_problem():
+    """Constant steps, Newton to a tight tolerance: the error against the closed form
+    falls as h^3, and the embedded estimate as h^3 too (it is the local error of the
+    2nd-order solution)."""
+    x0 = np.array([0.3, 0.5, 0.2])
+    y0 = jnp.asarray(np.stack([x0, [1.0, 0.5, 2.0], x0**2, [0.5, 1.0, 2.0]], axis=1))
+    solver = KinematicESDIRK(3, 4, (0, 1), _falling_pair_kinematics, 1e-12, 1e-12)
+    t1 = 1.0
+    errors = []
+    for n in (10, 20, 40, 80):
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(_falling_pair), solver, 0.0, t1,
+                                  t1 / n, y0, stepsize_controller=diffrax.ConstantStepSize())
+        errors.append(float(np.max(np.abs(np.asarray(sol.ys[-1])
+                                          - _falling_pair_exact(t1, np.asarray(y0))))))
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(orders[1:] > 2.8), (errors, orders)
+
+
+def test_kvaerno3_tableau_meets_its_order_conditions():
+    """b to order 3 (sum, b.c, b.c^2, b.A.c), the embedded weights to order 2, rows of
+    A summing to c, stiffly accurate, and the predictor's rows convex."""
+    A, b, c = KVAERNO3["a"] + KVAERNO3["gamma"] * np.diag([0, 1, 1, 1]), KVAERNO3["b"], \
+        KVAERNO3["c"]
+    assert np.allclose(A.sum(1), c)
+    assert np.isclose(b.sum(), 1) and np.isclose(b @ c, 0.5)
+    assert np.isclose(b @ c**2, 1 / 3) and np.isclose(b @ A @ c, 1 / 6)
+    assert np.allclose(b, A[3])
+    b_hat = b - KVAERNO3["b_error"]
+    assert np.isclose(b_hat.sum(), 1) and np.isclose(b_hat @ c, 0.5)
+    assert not np.isclose(b_hat @ c**2, 1 / 3)
+    assert np.allclose(KVAERNO3["predictor"][1:].sum(1), 1)
+
+
+def test_kinematic_newton_update_is_the_full_newton_update():
+    """The update with the kinematic rows eliminated solves the full (I - hg J) dz = -F
+    (dense jax.jacfwd) on a bent, rolling, contacting rod (0.4 s after the light comes
+    on, real density), for steps where hg J is far from small; and
+    `rod.kinematic_rates` are the vector field's own rows. (The rod of the test below,
+    so that its run compiles once for both.)"""
+    from rodmodel.simulation import simulate
+
+    s = with_updates(builtin_scene("light-angle"), {
+        "rod_model.n_elements": 8, "rod.density": "1.1e3 kg/m^3", "run.duration": "0.4 s",
+        "run.stop_when_steady": False})
+    p = rod.make_params(s)
+    r = simulate(s)
+    y = rod.to_scaled(jnp.asarray(r.states()[-1]), p)
+    t = float(r.t[-1] / p.t_scale)
+    f = lambda yy: rod.vector_field(t, yy, p)  # noqa: E731
+    cols = np.asarray(rod.KINEMATIC_COLUMNS)
+    np.testing.assert_allclose(rod.kinematic_rates(y), f(y)[:, cols], rtol=1e-12, atol=1e-12)
+    nb, w = y.shape
+    solver = KinematicESDIRK(nb, w, rod.KINEMATIC_COLUMNS, rod.kinematic_rates, 1e-4, 1e-4)
+    J = np.asarray(jax.jacfwd(f)(y)).reshape(nb * w, nb * w)
+    update = jax.jit(lambda Z, z, hg: solver.newton_update(f, Z, z, hg))
+    for step in (1e-4, 3e-3, 1e-2):  # s
+        hg = KVAERNO3["gamma"] * step / float(p.t_scale)
+        assert hg * np.abs(np.linalg.eigvals(J)).max() > 1e4
+        Z = y - hg * f(y) + 1e-4 * jax.random.normal(jax.random.PRNGKey(2), y.shape)
+        F = np.asarray(y - Z - hg * f(y)).ravel()
+        dense = np.linalg.solve(np.eye(nb * w) - hg * J, -F).reshape(nb, w)
+        reduced = np.asarray(update(Z, y, hg))
+        np.testing.assert_allclose(reduced, dense, rtol=0, atol=1e-7 * np.abs(dense).max())
 
 
 def test_ros34pw2_tableau_meets_its_order_conditions():
@@ -97,9 +182,11 @@ def test_rosenbrock_and_esdirk_agree_on_a_rolling_rod(density):
         "rod_model.n_elements": 8, "rod.density": density, "run.duration": "0.4 s",
         "run.stop_when_steady": False})
     res = {i: simulate(with_updates(base, {"rod_model.integrator": i}), progress=False)
-           for i in ("ros34pw2", "kvaerno3")}
+           for i in ("ros34pw2", "kvaerno3", "kvaerno3_reduced")}
     a, b = res["ros34pw2"], res["kvaerno3"]
-    assert a.status == b.status == "completed"
+    assert a.status == b.status == res["kvaerno3_reduced"].status == "completed"
     scale = np.max(np.abs(b.x[-1] - b.x[0]))
     assert scale > 0
-    np.testing.assert_allclose(a.x[-1], b.x[-1], atol=2e-3 * scale + 1e-3 * base.rod.radius)
+    for other in (a, res["kvaerno3_reduced"]):
+        np.testing.assert_allclose(other.x[-1], b.x[-1],
+                                   atol=2e-3 * scale + 1e-3 * base.rod.radius)

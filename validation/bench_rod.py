@@ -1,7 +1,7 @@
 """Rod-model benchmark: compile time, wall time, throughput (simulated s per wall s).
 
     python -m validation.bench_rod [--repeats 3] [--duration 0.5] [--elements 20 50]
-        [--integrators ros34pw2 kvaerno3] [--newton newton chord]
+        [--integrators ros34pw2 kvaerno3 kvaerno3_reduced] [--newton newton chord]
     python -m validation.bench_rod --steady [--repeats 3] [--elements 20 32]
 
 Runs the light-angle scene (60 deg) at the paper's mass-scaled density (1.1e6 kg/m^3)
@@ -71,15 +71,20 @@ def main_steady(args) -> None:
               flush=True)
 
 
+# the integrators that `rod_model.newton` does not apply to, and what they solve with
+OWN_ROOT_FINDER = {"ros34pw2": "—", "kvaerno3_reduced": "own Newton"}
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--duration", default="0.5 s")
     ap.add_argument("--elements", type=int, nargs="+", default=[20, 50])
-    ap.add_argument("--integrators", nargs="+", default=["ros34pw2", "kvaerno3"])
+    ap.add_argument("--integrators", nargs="+",
+                    default=["ros34pw2", "kvaerno3", "kvaerno3_reduced"])
     ap.add_argument("--newton", nargs="+", default=["newton"],
-                    help="root finders of the implicit stages (chord, newton, verychord)")
+                    help="root finders of diffrax's ESDIRK stages (chord, newton, verychord)")
     ap.add_argument("--steady", action="store_true",
                     help="time the steady-rolling solve (rodmodel.steady) instead of runs")
     args = ap.parse_args(argv)
@@ -91,17 +96,17 @@ def main(argv=None) -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     for n in args.elements:
         for rho in ("1.1e6 kg/m^3", "1.1e3 kg/m^3"):
-            # ros34pw2 has no root finder: one row for it
+            # ros34pw2 has no root finder and kvaerno3_reduced its own: one row each
             for integ, newton in dict.fromkeys(
-                    (i, r if i != "ros34pw2" else "newton") for i in args.integrators
-                    for r in args.newton):
+                    (i, r if i not in OWN_ROOT_FINDER else "newton")
+                    for i in args.integrators for r in args.newton):
                 s = with_updates(base, {"rod_model.n_elements": n, "rod.density": rho,
                                         "rod_model.integrator": integ,
                                         "rod_model.newton": newton,
                                         "run.duration": args.duration,
                                         "run.stop_when_steady": False})
                 b = bench(s, args.repeats)
-                finder = "—" if integ == "ros34pw2" else newton
+                finder = OWN_ROOT_FINDER.get(integ, newton)
                 print(f"| {n} | {rho.split()[0]} | {integ} | {finder} | {b['compile_s']:.1f} | "
                       f"{b['wall_s']:.2f} | {b['throughput']:.3f} | {b['steps']} "
                       f"({b['rejected']}) | {b['steady_velocity_mm_s']:.3f} |", flush=True)
