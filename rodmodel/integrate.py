@@ -232,26 +232,22 @@ class RosenbrockW(_BlockSolver):
         return y1, y_error, dense_info, None, diffrax.RESULTS.successful
 
 
-# Kvaerno3 (Kvaerno, BIT 44, 2004), as diffrax tabulates it: ESDIRK 3(2), 4 stages, the
-# first explicit, L-stable and stiffly accurate (y1 is the last stage).
-_KG = 0.43586652150
-KVAERNO3 = dict(
-    gamma=_KG,
-    a=np.array([[0, 0, 0, 0],
-                [_KG, 0, 0, 0],
-                [(-4 * _KG**2 + 6 * _KG - 1) / (4 * _KG), (1 - 2 * _KG) / (4 * _KG), 0, 0],
-                [(6 * _KG - 1) / (12 * _KG), -1 / ((24 * _KG - 12) * _KG),
-                 (-6 * _KG**2 + 6 * _KG - 1) / (6 * _KG - 3), 0]]),
-    c=np.array([0.0, 2 * _KG, 1.0, 1.0]),
-    # the stage rate's first guess: a convex combination of the earlier stages' rates
-    predictor=np.array([[0, 0, 0, 0], [1.0, 0, 0, 0],
-                        [1 - 1 / (2 * _KG), 1 / (2 * _KG), 0, 0],
-                        [(-4 * _KG**2 + 6 * _KG - 1) / (4 * _KG),
-                         (1 - 2 * _KG) / (4 * _KG), _KG, 0]]),
-)
-KVAERNO3["b"] = KVAERNO3["a"][3] + np.array([0, 0, 0, _KG])
-# the embedded 2nd-order solution is the third stage's state
-KVAERNO3["b_error"] = KVAERNO3["b"] - np.array([*KVAERNO3["a"][2][:2], _KG, 0])
+def _esdirk_tables(tableau) -> dict:
+    """A diffrax ESDIRK ButcherTableau as square arrays for `KinematicESDIRK`: a (the
+    strictly lower part), c, predictor (each stage rate's first guess, a convex
+    combination of the earlier ones'), b, b_error and the diagonal gamma."""
+    s = len(tableau.b_sol)
+    a, pred = np.zeros((s, s)), np.zeros((s, s))
+    for i, (row, guess) in enumerate(zip(tableau.a_lower, tableau.a_predictor), start=1):
+        a[i, :i], pred[i, :i] = row, guess
+    return dict(gamma=float(tableau.a_diagonal[1]), a=a, predictor=pred,
+                c=np.concatenate([[0.0], tableau.c]), b=np.asarray(tableau.b_sol),
+                b_error=np.asarray(tableau.b_error))
+
+
+# Kvaerno3 (Kvaerno, BIT 44, 2004), diffrax's tableau: ESDIRK 3(2), 4 stages, the first
+# explicit, L-stable and stiffly accurate (y1 is the last stage)
+KVAERNO3 = _esdirk_tables(diffrax.Kvaerno3.tableau)
 
 
 class KinematicESDIRK(_BlockSolver):
