@@ -272,7 +272,27 @@ class KinematicESDIRK(_BlockSolver):
 
     A stage converges when its update is below ``kappa`` of the step tolerances (rms,
     scaled by atol + rtol |z|); a stage that diverges or takes more than ``max_iterations``
-    rejects the step (its error is inf, so the controller shrinks it)."""
+    rejects the step (its error is inf, so the controller shrinks it).
+
+    Tried and not kept (light-angle, 50 elements, real density, 1 s from rest: 311
+    steps, 190 of them in the first 0.1 s while the light comes on; 2-core machine):
+    - a Jacobian kept from step to step (simplified Newton, rebuilt when an iteration
+      contracts slowly): the Jacobian of a step's start, used at the first stage's
+      predicted state, makes the updates grow 10-50x per iteration even in a 1 ms
+      step, where the Jacobian of the predicted state itself contracts them 30x; so
+      it is rebuilt in nearly every stage;
+    - stopping on Newton's own error estimate (K |dz|^2, K measured from the last two
+      updates) instead of the last update: 505-808 steps instead of 311, since the
+      embedded error estimate takes in the stage errors, which it must not;
+    - filtering the error estimate through (I - h gamma J)^-1 (as `RosenbrockW` does):
+      304 steps, each one Newton solve dearer. The short steps of the start are the
+      rod's own dynamics (lift-off and touch-down at real density), not an error
+      estimate that overstates the stiff components;
+    - the previous step's last stage rate in the predictor instead of f(y0) (4.54
+      against 4.73 s), and the contact's penetration moments with their derivative
+      from the integrals themselves (Leibniz) instead of through the quadrature (its 19
+      products 1.03 -> 0.56 ms alone, the run 4.80 against 4.73 s): within the
+      benchmark's spread."""
 
     kinematic_columns: tuple = eqx.field(static=True)
     kinematic_rates: Any = eqx.field(static=True)

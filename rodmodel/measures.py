@@ -100,9 +100,7 @@ def rolling_measures(t: np.ndarray, centreline: np.ndarray, scene: Scene,
     if sel.sum() < 3:
         sel = np.arange(len(t)) >= len(t) - 3
     vel = slope(t[sel], g[sel]) if sel.sum() >= 2 else np.zeros(2)
-    chord0 = ground_coordinates(centreline[0, -1] - centreline[0, 0], scene)
-    chord1 = ground_coordinates(centreline[-1, -1] - centreline[-1, 0], scene)
-    heading = math.atan2(chord0[0] * chord1[1] - chord0[1] * chord1[0], chord0 @ chord1)
+    heading = float(heading_changes(centreline[[0, -1]], scene)[-1])
     out = {
         "duration": duration,
         "mean_velocity": dist / duration if duration > 0 else 0.0,
@@ -218,20 +216,31 @@ def window_velocity(t: np.ndarray, centreline: np.ndarray, scene: Scene,
     return float(np.linalg.norm(xy[1] - xy[0]) / (t[i1] - t[i0]))
 
 
+def heading_changes(centreline: np.ndarray, scene: Scene) -> np.ndarray:
+    """(n,) the turn (rad, counter-clockwise seen from above the ground) of the rod's
+    end-to-end chord in the ground plane since the first record; centreline (n, M, 3)."""
+    chord = ground_coordinates(centreline[:, -1] - centreline[:, 0], scene)
+    c0 = chord[0]
+    return np.arctan2(c0[0] * chord[:, 1] - c0[1] * chord[:, 0], chord @ c0)
+
+
 def shape_track(t: np.ndarray, centreline: np.ndarray, scene: Scene, times) -> dict:
-    """How a run rolled and curled, sampled at ``times`` (s; the nearest record): the
-    mass centre's ground distance from the first record (m) and the rod's end-to-end
-    chord in the ground plane (m), each (len(times),). What a run that does not settle
-    is compared by (a long rod that keeps curling has no steady speed to compare).
+    """How a run rolled, curled and turned, sampled at ``times`` (s; the nearest record):
+    the mass centre's ground distance from the first record (m), the rod's end-to-end
+    chord in the ground plane (m) and that chord's turn since the first record (rad,
+    `heading_changes`), each (len(times),). What a run that does not settle is compared
+    by (a long rod that keeps curling has no steady speed to compare).
     t (n,), centreline (n, M, 3)."""
     t = np.asarray(t)
+    centreline = np.asarray(centreline)
     idx = [int(np.argmin(np.abs(t - ti))) for ti in np.atleast_1d(times)]
-    x = np.asarray(centreline)[idx]
+    x = centreline[idx]
     g = ground_coordinates(mass_centre(x), scene)
-    g0 = ground_coordinates(mass_centre(np.asarray(centreline)[:1]), scene)[0]
+    g0 = ground_coordinates(mass_centre(centreline[:1]), scene)[0]
     chord = ground_coordinates(x[:, -1] - x[:, 0], scene)
+    heading = heading_changes(np.concatenate([centreline[:1], x]), scene)[1:]
     return {"time": t[idx], "distance": np.linalg.norm(g - g0, axis=1),
-            "chord": np.linalg.norm(chord, axis=1)}
+            "chord": np.linalg.norm(chord, axis=1), "heading": heading}
 
 
 def end_speed(time, distance, window: float = 0.5) -> float:

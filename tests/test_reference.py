@@ -108,6 +108,10 @@ def test_reference_for_takes_the_finest_settled_run_of_a_point():
     ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\ndrifting = true\n'
      'settled = false\nmesh_converged = false\ndate = "d"\ncommand = "c"\n'
      '[point.track]\ntime_s = [0, 1]\ndistance_mm = [0, 1]', "track: a table of exactly"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\ndrifting = true\n'
+     'settled = false\nmesh_converged = false\ndate = "d"\ncommand = "c"\n'
+     '[point.track]\ntime_s = [0, 1]\ndistance_mm = [0, 1]\nchord_mm = [3, 3]\n'
+     'heading_deg = [0, -1, -2]', "one value per time"),
 ])
 def test_a_bad_point_is_refused_by_field(tmp_path, text, field):
     path = tmp_path / "ref.toml"
@@ -347,6 +351,25 @@ def test_the_report_compares_the_rod_model_along_a_3d_track(tmp_path):
     assert d["half_time"] == pytest.approx(d["reference_half_time"], rel=1e-12)
     plot_case(dict(case, rows=[dict(row, track_series=d["series"])]), tmp_path)
     assert (tmp_path / "fig13_tracks.png").stat().st_size > 10_000
+
+
+def test_heading_is_the_turn_of_the_chord_seen_from_above():
+    """A straight rod turned about the ground normal by known angles (either way, past
+    90 deg): `heading_changes` gives them back, in both the track and the measures."""
+    from rodmodel.measures import heading_changes, rolling_measures, shape_track
+    from rodmodel.scene import builtin_scene
+
+    scene = builtin_scene("steering")
+    angles = np.radians([0.0, 10.0, -35.0, 120.0, -170.0])
+    s = np.linspace(-6.5e-3, 6.5e-3, 11)
+    x = np.zeros((len(angles), len(s), 3))
+    x[:, :, 0] = np.cos(angles)[:, None] * s + 1e-3
+    x[:, :, 1] = np.sin(angles)[:, None] * s
+    x[:, :, 2] = scene.rod.radius
+    np.testing.assert_allclose(heading_changes(x, scene), angles, atol=1e-12)
+    t = np.arange(len(angles), dtype=float)
+    np.testing.assert_allclose(shape_track(t, x, scene, t)["heading"], angles, atol=1e-12)
+    assert rolling_measures(t, x, scene)["heading_change"] == pytest.approx(angles[-1])
 
 
 def test_track_half_time_is_when_the_chord_passes_half_way():

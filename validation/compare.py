@@ -48,8 +48,11 @@ def track_difference(t, centreline, scene: Scene, track: dict, window: float = 0
     - half_time, reference_half_time: when each run's chord first passes half-way
       from the track's first chord to its last (s; nan if it does not): when the curl
       (or a fold) happens, which the largest differences above mix with how far;
-    - series: both runs at the track's times (time, distance, chord and the track's
-      reference_distance, reference_chord; lists, SI), for a plot.
+    - heading, reference_heading: each run's turn at the common end (rad), where the
+      track has headings (nan otherwise);
+    - series: both runs at the track's times (time, distance, chord, heading and the
+      track's reference_distance, reference_chord, reference_heading where it has
+      them; lists, SI), for a plot.
     """
     from rodmodel.measures import end_speed, shape_track
 
@@ -72,15 +75,21 @@ def track_difference(t, centreline, scene: Scene, track: dict, window: float = 0
         return float(times[i - 1] + (times[i] - times[i - 1]) * side[i - 1]
                      / (side[i - 1] - side[i]))
 
+    h_ref = track["heading"][keep] if "heading" in track else None
+    series = {"time": times.tolist(), "distance": mine["distance"].tolist(),
+              "chord": mine["chord"].tolist(), "heading": mine["heading"].tolist(),
+              "reference_distance": d_ref.tolist(), "reference_chord": c_ref.tolist()}
+    if h_ref is not None:
+        series["reference_heading"] = h_ref.tolist()
     return {"until": float(times[-1]),
             "distance": float(np.max(np.abs(mine["distance"] - d_ref)) / d_ref[-1]),
             "curl": float(np.max(np.abs(mine["chord"] - c_ref)) / curl) if curl > 0 else math.nan,
             "speed": end_speed(times, mine["distance"], window),
             "reference_speed": end_speed(times, d_ref, window),
             "half_time": half_time(mine["chord"]), "reference_half_time": half_time(c_ref),
-            "series": {"time": times.tolist(), "distance": mine["distance"].tolist(),
-                       "chord": mine["chord"].tolist(), "reference_distance": d_ref.tolist(),
-                       "reference_chord": c_ref.tolist()}}
+            "heading": float(mine["heading"][-1]),
+            "reference_heading": float(h_ref[-1]) if h_ref is not None else math.nan,
+            "series": series}
 
 
 def compare(scene: Scene, mesh: str | None = None, progress: bool = False,

@@ -40,8 +40,12 @@ PHYSICS = ("rod", "damping", "ground", "stimulus", "push")
 _KEYS = {"scene", "set", "mesh", "hex", "steady_velocity", "settled", "mesh_converged",
          "date", "command", "note", "extrapolated_velocity", "unstable", "radius_of_curvature",
          "drifting", "track"}
-#: the columns of a point's `track` (each a list, one value per time)
+#: the columns of a point's `track` (each a list, one value per time), and its optional
+#: ones (a turning rod's heading; the tracks stored before 2026-12-15 have none)
 _TRACK = {"time_s": "time", "distance_mm": "distance", "chord_mm": "chord"}
+_TRACK_OPTIONAL = {"heading_deg": "heading"}
+#: each column's factor to SI
+_TRACK_SI = {"time_s": 1.0, "distance_mm": 1e-3, "chord_mm": 1e-3, "heading_deg": math.pi / 180}
 
 
 @dataclass(frozen=True)
@@ -154,23 +158,27 @@ def _optional_positive(d: dict, key: str, unit: str, where: str) -> float:
 
 def _track(t: object, where: str) -> dict:
     """A point's track table, checked (equal lengths, increasing times, finite) and in
-    SI: time (s), distance (m), chord (m)."""
+    SI: time (s), distance (m), chord (m), and heading (rad) where it has one."""
     import numpy as np
 
-    if not isinstance(t, dict) or set(t) != set(_TRACK):
-        raise SceneError(f"{where}: a table of exactly {sorted(_TRACK)} (lists, one value "
-                         f"per time), got {sorted(t) if isinstance(t, dict) else t!r}")
+    known = set(_TRACK) | set(_TRACK_OPTIONAL)
+    if not isinstance(t, dict) or not set(_TRACK) <= set(t) <= known:
+        raise SceneError(f"{where}: a table of exactly {sorted(_TRACK)} and optionally "
+                         f"{sorted(_TRACK_OPTIONAL)} (lists, one value per time), got "
+                         f"{sorted(t) if isinstance(t, dict) else t!r}")
     cols = {}
-    for key, name in _TRACK.items():
+    for key, name in {**_TRACK, **_TRACK_OPTIONAL}.items():
+        if key not in t:
+            continue
         try:
             a = np.asarray(t[key], dtype=float)
         except (TypeError, ValueError):
             raise SceneError(f"{where}.{key}: a list of numbers, got {t[key]!r}") from None
         if a.ndim != 1 or len(a) < 2 or not np.all(np.isfinite(a)):
             raise SceneError(f"{where}.{key}: at least two finite numbers, got {t[key]!r}")
-        cols[name] = a if key == "time_s" else 1e-3 * a
+        cols[name] = _TRACK_SI[key] * a
     if len({len(a) for a in cols.values()}) != 1:
-        raise SceneError(f"{where}: time_s, distance_mm and chord_mm need one value per time "
+        raise SceneError(f"{where}: the track's columns need one value per time "
                          f"(got {[len(a) for a in cols.values()]})")
     if np.any(np.diff(cols["time"]) <= 0):
         raise SceneError(f"{where}.time_s: must increase")
@@ -179,7 +187,8 @@ def _track(t: object, where: str) -> dict:
 
 def track_of_run(run, every: float = 0.1) -> dict:
     """The `track` table of a 3D run directory (its checkpoint.npz) every ``every``
-    seconds, ready to paste into reference_3d.toml (time_s, distance_mm, chord_mm)."""
+    seconds, ready to paste into reference_3d.toml (time_s, distance_mm, chord_mm,
+    heading_deg)."""
     import json
 
     import numpy as np
@@ -194,7 +203,8 @@ def track_of_run(run, every: float = 0.1) -> dict:
     tr = shape_track(t, d["rec_x"], scene, times)
     return {"time_s": [round(float(x), 4) for x in tr["time"]],
             "distance_mm": [round(1e3 * float(x), 4) for x in tr["distance"]],
-            "chord_mm": [round(1e3 * float(x), 4) for x in tr["chord"]]}
+            "chord_mm": [round(1e3 * float(x), 4) for x in tr["chord"]],
+            "heading_deg": [round(math.degrees(float(x)), 4) for x in tr["heading"]]}
 
 
 def load_points(path: Path | str = DEFAULT_PATH) -> list[ReferencePoint]:
