@@ -26,7 +26,9 @@ def test_penetration_moments_match_quadrature():
     lo = np.where(rng.random(n) < 0.3, 0.0, -0.5)
     hi = np.full(n, 0.5)
     got = np.array(penetration_moments(*(jnp.asarray(a) for a in (*q, lo, hi))))
-    u = np.linspace(0.0, 1.0, 200_001)
+    # 20,001 points: 2e-7 of the largest value from 200,001 (its root ends converge as
+    # h^1.5), far inside the tolerance below
+    u = np.linspace(0.0, 1.0, 20_001)
     s = lo[:, None] + (hi - lo)[:, None] * u[None, :]  # (n, m)
     P = np.maximum(0.0, q[0][:, None] + q[1][:, None] * s + q[2][:, None] * s**2)
     want = np.array([np.trapezoid(P**1.5, s, axis=1), np.trapezoid(s * P**1.5, s, axis=1),

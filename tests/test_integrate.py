@@ -113,17 +113,20 @@ def test_kinematic_newton_update_is_the_full_newton_update():
     y = rod.to_scaled(jnp.asarray(r.states()[-1]), p)
     t = float(r.t[-1] / p.t_scale)
     f = lambda yy: rod.vector_field(t, yy, p)  # noqa: E731
+    # compiled: evaluated op by op, f and its dense Jacobian took 7 and 12 s
+    fy = np.asarray(jax.jit(f)(y))
     cols = np.asarray(rod.KINEMATIC_COLUMNS)
-    np.testing.assert_allclose(rod.kinematic_rates(y), f(y)[:, cols], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(jax.jit(rod.kinematic_rates)(y), fy[:, cols], rtol=1e-12,
+                               atol=1e-12)
     nb, w = y.shape
     solver = KinematicESDIRK(nb, w, rod.KINEMATIC_COLUMNS, rod.kinematic_rates, 1e-4, 1e-4)
-    J = np.asarray(jax.jacfwd(f)(y)).reshape(nb * w, nb * w)
+    J = np.asarray(jax.jit(jax.jacfwd(f))(y)).reshape(nb * w, nb * w)
     update = jax.jit(lambda Z, z, hg: solver.newton_update(f, Z, z, hg))
     for step in (1e-4, 3e-3, 1e-2):  # s
         hg = KVAERNO3["gamma"] * step / float(p.t_scale)
         assert hg * np.abs(np.linalg.eigvals(J)).max() > 1e4
-        Z = y - hg * f(y) + 1e-4 * jax.random.normal(jax.random.PRNGKey(2), y.shape)
-        F = np.asarray(y - Z - hg * f(y)).ravel()
+        Z = y - hg * fy + 1e-4 * jax.random.normal(jax.random.PRNGKey(2), y.shape)
+        F = np.asarray(y - Z - hg * fy).ravel()
         dense = np.linalg.solve(np.eye(nb * w) - hg * J, -F).reshape(nb, w)
         reduced = np.asarray(update(Z, y, hg))
         np.testing.assert_allclose(reduced, dense, rtol=0, atol=1e-7 * np.abs(dense).max())

@@ -292,8 +292,9 @@ def test_vector_field_is_objective():
     pr = type(p)(**{**{k: getattr(p, k) for k in p.__dataclass_fields__},
                     "gravity": p.gravity @ Rm.T, "normal": p.normal @ Rm.T,
                     "src_direction": p.src_direction @ Rm.T})
-    f = rod.to_si(rod.vector_field(0.3, rod.to_scaled(y, p), p), p)
-    fr = rod.to_si(rod.vector_field(0.3, rod.to_scaled(yr, pr), pr), pr)
+    vf = jax.jit(rod.vector_field)  # compiled once for both (op by op it took seconds)
+    f = rod.to_si(vf(0.3, rod.to_scaled(y, p), p), p)
+    fr = rod.to_si(vf(0.3, rod.to_scaled(yr, pr), pr), pr)
     np.testing.assert_allclose(fr[:, 0:3], f[:, 0:3] @ Rm.T, atol=1e-9)
     np.testing.assert_allclose(fr[:, 3:6], f[:, 3:6] @ Rm.T, rtol=1e-7, atol=1e-9 * np.abs(f[:, 3:6]).max())
     np.testing.assert_allclose(fr[:8, 10:13], f[:8, 10:13], rtol=1e-7, atol=1e-9 * np.abs(f[:8, 10:13]).max())
