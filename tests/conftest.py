@@ -8,14 +8,16 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 for _var in ("MKL_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-# Seconds each test file took on the 2-core machine (2026-12-14, cold compile cache,
+# Seconds each test file took on the 2-core machine (2026-12-14, cold compile cache;
+# the cross-model files 2026-12-15,
 # `--durations`, both workers busy), so that `-n 2 --dist loadfile` can hand out the long
 # files first (longest first keeps one worker from finishing a long file alone at the end).
 # xdist would otherwise order the files by their number of tests, which put the long
 # files with few tests (3D comparisons, Pareto, figures) last. A file missing here
 # just goes after these; the numbers need only be roughly right.
 FILE_SECONDS = {
-    "test_rod_physics.py": 144, "test_compare.py": 138, "test_compare_heat.py": 122,
+    "test_rod_physics.py": 144, "test_compare.py": 175, "test_compare_heat.py": 136,
+    "test_compare_tracks.py": 60,
     "test_cli.py": 93, "test_pareto.py": 84, "test_figures.py": 84,
     "test_fem3d_simulate.py": 73, "test_catalogue.py": 67, "test_fem3d_section.py": 62,
     "test_integrate.py": 59, "test_fem3d_dynamics.py": 55, "test_steady.py": 51,
