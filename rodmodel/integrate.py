@@ -363,7 +363,8 @@ class KinematicESDIRK(_BlockSolver):
         hg = h * tab["gamma"]
         f = lambda t, y: terms.vf(t, y, args)  # noqa: E731
         a, c, pred = (jnp.asarray(tab[k]) for k in ("a", "c", "predictor"))
-        k = jnp.zeros((4,) + y0.shape).at[0].set(f(t0, y0))
+        stages = len(tab["b"])
+        k = jnp.zeros((stages,) + y0.shape).at[0].set(f(t0, y0))
 
         def stage(i, carry):
             k, ok = carry
@@ -375,12 +376,13 @@ class KinematicESDIRK(_BlockSolver):
             # stiff components' rates then are consistent with the solved states
             return k.at[i].set((z - Z) / hg), ok & converged
 
-        k, ok = jax.lax.fori_loop(1, 4, stage, (k, True))
+        k, ok = jax.lax.fori_loop(1, stages, stage, (k, True))
         y1 = y0 + h * jnp.tensordot(jnp.asarray(tab["b"]), k, 1)
         y_error = h * jnp.tensordot(jnp.asarray(tab["b_error"]), k, 1)
         ok = ok & jnp.all(jnp.isfinite(y1))
         y_error = jnp.where(ok, y_error, jnp.inf)
-        dense_info = dict(y0=y0, y1=y1, k0=h * k[0], k1=h * k[3])
+        # stiffly accurate: the last stage is y1, its rate f(y1)
+        dense_info = dict(y0=y0, y1=y1, k0=h * k[0], k1=h * k[-1])
         return y1, y_error, dense_info, None, diffrax.RESULTS.successful
 
 

@@ -8,9 +8,8 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 for _var in ("MKL_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-# Seconds each test file took on the 2-core machine (2026-12-14, cold compile cache;
-# the cross-model files 2026-12-15,
-# `--durations`, both workers busy), so that `-n 2 --dist loadfile` can hand out the long
+# Seconds each test file took on the 2-core machine (2026-12-14, the cross-model files
+# 2026-12-15; cold compile cache, `--durations`, both workers busy), so that `-n 2 --dist loadfile` can hand out the long
 # files first (longest first keeps one worker from finishing a long file alone at the end).
 # xdist would otherwise order the files by their number of tests, which put the long
 # files with few tests (3D comparisons, Pareto, figures) last. A file missing here
