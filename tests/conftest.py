@@ -16,7 +16,7 @@ for _var in ("MKL_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
 # just goes after these; the numbers need only be roughly right.
 FILE_SECONDS = {
     "test_rod_physics.py": 144, "test_compare.py": 175, "test_compare_heat.py": 136,
-    "test_compare_tracks.py": 60,
+    "test_compare_tracks.py": 80,
     "test_cli.py": 93, "test_pareto.py": 84, "test_figures.py": 84,
     "test_fem3d_simulate.py": 73, "test_catalogue.py": 67, "test_fem3d_section.py": 62,
     "test_integrate.py": 59, "test_fem3d_dynamics.py": 55, "test_steady.py": 51,

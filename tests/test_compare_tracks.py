@@ -95,3 +95,42 @@ def test_the_rod_model_turns_on_as_the_stored_3d_steering_rod_does():
     10.38 against 11.27 mm."""
     d, _ = _steering_along_the_3d_track()
     assert abs(d["heading"] / d["reference_heading"] - 1) < 0.30
+
+
+def test_the_rod_model_rolls_reverses_and_curls_as_the_stored_3d_backward_rolling_rod_does():
+    """Fig. 8 (backward-rolling), 5 s from rest, against the stored 3D track (reduced
+    mesh 16x1x18, validation/reference_3d.toml): heat arches the rod, the 0.4 s push
+    tips it toward +y, and level light from the right at 2 s bends it into a U that
+    slows, reverses and rolls back toward -y. Tolerances: the measured difference plus
+    the reduced mesh's largest error against coarse on this rod (4.0%, heat-push:
+    test_compare_heat.py), rounded up; the rod model moves by <= 0.3% from 20 to 40
+    elements on every number here. Measured 2026-12-23 (rod / 3D):
+    - distance rolled, its largest difference over the 3D's at 5 s: 4.5% (tolerance
+      10%; most of it the fall after the push, where the rod model's rod bounces back,
+      test_compare_heat.py: 11.90 / 13.05 mm at 2 s);
+    - the U's curl (rod length minus chord), its largest difference: 6.0% (tolerance
+      12%);
+    - the reversal, where the distance peaks: 4.1 / 4.2 s (the track's 0.1 s
+      resolution; tolerance 0.2 s), at 30.13 / 30.98 mm;
+    - the speed over the last 0.5 s, back toward the start: -0.398 / -0.435 mm/s
+      (-8.6%, the 3D rod still speeding up; tolerance 15%).
+    A rod model that did not reverse, or curled another way, fails."""
+    import numpy as np
+
+    from rodmodel.scene import builtin_scene
+    from validation.reference import reference_for
+    from validation.report import rod_along_track
+
+    scene = builtin_scene("backward-rolling")
+    ref = reference_for(scene)
+    assert ref is not None and ref.drifting and ref.mesh == "16x1x18"
+    d = rod_along_track(scene, ref.track)
+    assert d["until"] == pytest.approx(5.0)
+    sr = {k: np.asarray(v) for k, v in d["series"].items()}
+    assert d["distance"] < 0.10
+    assert d["curl"] < 0.12
+    peaks = [sr["time"][np.argmax(sr[k])] for k in ("distance", "reference_distance")]
+    assert 3.5 < peaks[1] < 4.5  # the 3D rod reverses well after the light (2 s)
+    assert abs(peaks[0] - peaks[1]) <= 0.2 + 1e-9
+    assert d["reference_speed"] < 0 and d["speed"] < 0  # rolling back toward the start
+    assert abs(d["speed"] / d["reference_speed"] - 1) < 0.15
