@@ -1,6 +1,7 @@
 """The rod model against 3D runs stored as tracks (validation/reference_3d.toml): the
 rods that do not settle (the 19 mm rod curls and folds; the steering rod turns while it
-curls on), compared along the way instead of by a steady speed."""
+curls on; the backward-rolling rod reverses), compared along the way instead of by a
+steady speed."""
 
 import functools
 import math
