@@ -9,6 +9,24 @@ import math
 import pytest
 
 
+def _along_the_stored_3d_track(scene, until: float | None = None):
+    """The rod model run from rest against the stored 3D track of the scene's physics
+    (validation/reference_3d.toml), to the track's end or ``until`` (s): (the 3D point,
+    validation.compare.track_difference's result, its series as SI arrays)."""
+    import numpy as np
+
+    from validation.reference import reference_for
+    from validation.report import rod_along_track
+
+    ref = reference_for(scene)
+    assert ref is not None and ref.track is not None
+    track = ref.track if until is None else {
+        k: v[ref.track["time"] <= until + 1e-9] for k, v in ref.track.items()}
+    d = rod_along_track(scene, track)
+    assert d["until"] == pytest.approx(track["time"][-1])
+    return ref, d, {k: np.asarray(v) for k, v in d["series"].items()}
+
+
 def test_the_rod_model_curls_and_folds_as_the_stored_3d_19mm_rod_does():
     """The 19 mm rod under light at 60 deg: in 3D (validation/reference_3d.toml, its
     point's track) it rolls, keeps curling in the ground plane and, at ~3.9 s, folds
@@ -26,15 +44,9 @@ def test_the_rod_model_curls_and_folds_as_the_stored_3d_19mm_rod_does():
     import numpy as np
 
     from rodmodel.scene import builtin_scene, with_updates
-    from validation.reference import reference_for
-    from validation.report import rod_along_track
 
     scene = with_updates(builtin_scene("light-angle"), {"rod.length": "19 mm"})
-    ref = reference_for(scene)
-    assert ref is not None and ref.track is not None
-    d = rod_along_track(scene, ref.track)
-    assert d["until"] == pytest.approx(ref.track["time"][-1])
-    sr = {k: np.asarray(v) for k, v in d["series"].items()}
+    _, d, sr = _along_the_stored_3d_track(scene)
     pre = sr["time"] <= 3.0 + 1e-9
     dist = np.max(np.abs(sr["distance"] - sr["reference_distance"])[pre])
     chord = np.max(np.abs(sr["chord"] - sr["reference_chord"])[pre])
@@ -49,18 +61,11 @@ def test_the_rod_model_curls_and_folds_as_the_stored_3d_19mm_rod_does():
 def _steering_along_the_3d_track(until: float = 3.0):
     """The rod model's steering run (Fig. 6) against the stored 3D track to ``until``
     (validation/reference_3d.toml: coarse mesh, 5 s), and its series (SI arrays)."""
-    import numpy as np
-
     from rodmodel.scene import builtin_scene
-    from validation.reference import reference_for
-    from validation.report import rod_along_track
 
-    scene = builtin_scene("steering")
-    ref = reference_for(scene)
-    assert ref is not None and ref.drifting and "heading" in ref.track
-    track = {k: v[ref.track["time"] <= until + 1e-9] for k, v in ref.track.items()}
-    d = rod_along_track(scene, track)
-    return d, {k: np.asarray(v) for k, v in d["series"].items()}
+    ref, d, series = _along_the_stored_3d_track(builtin_scene("steering"), until)
+    assert ref.drifting and "heading" in ref.track
+    return d, series
 
 
 def _at(series, key, t):
@@ -119,15 +124,10 @@ def test_the_rod_model_rolls_reverses_and_curls_as_the_stored_3d_backward_rollin
     import numpy as np
 
     from rodmodel.scene import builtin_scene
-    from validation.reference import reference_for
-    from validation.report import rod_along_track
 
-    scene = builtin_scene("backward-rolling")
-    ref = reference_for(scene)
-    assert ref is not None and ref.drifting and ref.mesh == "16x1x18"
-    d = rod_along_track(scene, ref.track)
+    ref, d, sr = _along_the_stored_3d_track(builtin_scene("backward-rolling"))
+    assert ref.drifting and ref.mesh == "16x1x18"
     assert d["until"] == pytest.approx(5.0)
-    sr = {k: np.asarray(v) for k, v in d["series"].items()}
     assert d["distance"] < 0.10
     assert d["curl"] < 0.12
     peaks = [sr["time"][np.argmax(sr[k])] for k in ("distance", "reference_distance")]
