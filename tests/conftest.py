@@ -8,20 +8,21 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 for _var in ("MKL_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-# Seconds each test file took on the 2-core machine (2026-12-14, the cross-model files
-# 2026-12-15; cold compile cache, `--durations`, both workers busy), so that `-n 2 --dist loadfile` can hand out the long
-# files first (longest first keeps one worker from finishing a long file alone at the end).
-# xdist would otherwise order the files by their number of tests, which put the long
-# files with few tests (3D comparisons, Pareto, figures) last. A file missing here
-# just goes after these; the numbers need only be roughly right.
+# Seconds each test file took on the 2-core machine (2026-12-23, a fresh compile cache,
+# `--durations=0` summed per file, both workers busy), so that `-n 2 --dist loadfile`
+# can hand out the long files first (longest first keeps one worker from finishing a
+# long file alone at the end). xdist would otherwise order the files by their number of
+# tests, which put the long files with few tests (3D comparisons, Pareto, figures)
+# last. A file missing here just goes after these; the numbers need only be roughly
+# right.
 FILE_SECONDS = {
-    "test_rod_physics.py": 144, "test_compare.py": 175, "test_compare_heat.py": 136,
-    "test_compare_tracks.py": 80,
-    "test_cli.py": 93, "test_pareto.py": 84, "test_figures.py": 84,
-    "test_fem3d_simulate.py": 73, "test_catalogue.py": 67, "test_fem3d_section.py": 62,
-    "test_integrate.py": 59, "test_fem3d_dynamics.py": 55, "test_steady.py": 51,
-    "test_fem3d_static.py": 46, "test_stress.py": 41, "test_contact.py": 33,
-    "test_reference.py": 27, "test_fem3d_kernels.py": 19, "test_fem3d_contact.py": 12,
+    "test_rod_physics.py": 218, "test_compare_heat.py": 158, "test_compare.py": 140,
+    "test_cli.py": 147, "test_figures.py": 135, "test_integrate.py": 133,
+    "test_fem3d_simulate.py": 108, "test_pareto.py": 108, "test_compare_tracks.py": 90,
+    "test_fem3d_section.py": 80, "test_fem3d_dynamics.py": 73, "test_steady.py": 63,
+    "test_fem3d_static.py": 58, "test_stress.py": 53, "test_catalogue.py": 50,
+    "test_contact.py": 34, "test_fem3d_kernels.py": 25, "test_reference.py": 22,
+    "test_fem3d_contact.py": 15,
 }
 
 

@@ -1,5 +1,7 @@
 """The locomotion modes of the paper's catalogue go the way DESIGN.md says (rod model,
-coarse settings: 16 elements, short runs)."""
+coarse settings: 16 elements, short runs). Backward rolling's reversal is held, with
+the rod model's own direction before and after it, to the stored 3D run in
+test_compare_tracks.py (the same 5 s run would otherwise be made twice)."""
 
 import math
 
@@ -69,13 +71,3 @@ def test_heat_below_after_push_rolls_toward_the_convex_side():
     x = r.x[-1]
     assert x[len(x) // 2, 1] > x[[0, -1], 1].mean()
 
-
-def test_backward_rolling_reverses():
-    # heat from below (with its response lag) and a push: rolls right; level light from
-    # the right from 2 s on, heat kept on: slows, reverses and rolls left (Fig. 8)
-    r = run("backward-rolling", **{"run.duration": "6 s"})
-    y = r.x.mean(axis=1)[:, 1]
-    t = r.t
-    v = np.gradient(y, t)
-    assert np.mean(v[(t > 1.0) & (t < 2.0)]) > 0  # heat + push: rolls right (+y)
-    assert np.mean(v[t > 5.0]) < 0  # light from the right + residual heat: rolls left

@@ -79,11 +79,11 @@ def test_light_from_above_is_unstable_in_both_models():
 
 # ------------------------------------------------- light (heat below: test_compare_heat.py)
 # Both models on the catalogue scene as shipped, cut short; the 3D model on a reduced
-# mesh (16 around, 1 ring: ~1/3 of the coarse preset's hexes). What each tolerance holds
+# mesh (16 around, 1 ring: 1/3-1/4 of the coarse preset's hexes). What each tolerance holds
 # (rod model at its default 20 elements; 3D reduced mesh / coarse preset; 2-core machine):
-#   mesh error of the reduced mesh against coarse: phototropic-flat travel over
-#   0.1-0.2 s 3.4%, v/omega at 0.2 s 0.4% (2026-12-14, depth to the sections' surface;
-#   with the reference-disk depth 1.3%, 0.5%). Coarse against medium on the light-driven
+#   mesh error of the reduced mesh (16x1x10) against coarse: phototropic-flat travel
+#   over 0.1-0.2 s 3.7%, v/omega at 0.2 s 0.4% (2026-12-23, depth to the sections'
+#   surface; 16x1x14: 3.4%, 0.4%). Coarse against medium on the light-driven
 #   start: 1.0% (validation.pareto --model fem3d, light-angle, 0.1-0.2 s). Rod model
 #   20 -> 40 elements: < 0.3% on every quantity here.
 #   measured model differences (rod against 3D coarse): in the docstrings.
@@ -113,18 +113,19 @@ def _both(name: str, duration: float, mesh: str):
 
 def test_phototropic_start_agrees_with_the_3d_model():
     """phototropic-flat (Fig. 4), 0.2 s from rest, the 3D model on a reduced mesh (16
-    around, 1 ring, 14 layers). Travel over 0.1-0.2 s, past the light's 0.05 s ramp and
-    the first creep into the bend: rod / 3D reduced / 3D coarse 1.528 / 1.390 / 1.439 mm
-    (+9.9% against the reduced mesh; +6.2% against coarse, times the reduced mesh's
-    3.4%: 9.8%, rounded up: tolerance 12%; 3D with the depth to the sections' surface,
-    2026-12-14; with the reference-disk depth 1.389 / 1.407). The travel from rest
-    differs more, 2.75 / 2.35 mm at 0.2 s (+17%, not asserted): the rod model creeps
-    into its bend faster while the light comes on (finite-strain Kelvin-Voigt of the
-    strongly lit 3D material, README "Known discrepancies"). Distance rolled per radian
-    v / omega 0.3558 / 0.3547 / 0.3532 mm (0.3%, tolerance 2%: the kinematics of rolling
-    on the ground, which the two models must share). Rod model at 20 elements, atol 1e-4
-    (40 elements: travel 1.526, v / omega 0.3562)."""
-    (rod, rod_at), (fem, fem_at) = _both("phototropic-flat", 0.2, "16x1x14")
+    around, 1 ring, 10 layers: 320 hex, 1/4.4 of coarse). Travel over 0.1-0.2 s, past
+    the light's 0.05 s ramp and the first creep into the bend: rod / 3D reduced / 3D
+    coarse 1.528 / 1.386 / 1.439 mm (+10.2% against the reduced mesh; +6.2% against
+    coarse plus the reduced mesh's 3.7%: 9.9%, rounded up: tolerance 12%; 3D with the
+    depth to the sections' surface; 2026-12-23, coarse 2026-12-14; 14 layers instead
+    of 10 gave 1.390, with 3/4 of the 3D run's 111 s: 146 s side by side). The travel
+    from rest differs more, 2.75 / 2.36 mm at 0.2 s (+17%, not asserted): the rod model
+    creeps into its bend faster while the light comes on (finite-strain Kelvin-Voigt of
+    the strongly lit 3D material, README "Known discrepancies"). Distance rolled per
+    radian v / omega 0.3558 / 0.3546 / 0.3532 mm (0.3%, tolerance 2%: the kinematics of
+    rolling on the ground, which the two models must share). Rod model at 20 elements,
+    atol 1e-4 (40 elements: travel 1.526, v / omega 0.3562)."""
+    (rod, rod_at), (fem, fem_at) = _both("phototropic-flat", 0.2, "16x1x10")
     for m, at in ((rod, rod_at), (fem, fem_at)):
         assert at(0.2)[1] > 1e-3  # toward the light (+y: the light's azimuth 0 side)
         assert abs(at(0.2)[0]) < 1e-6 and abs(m["heading_change"]) < 1e-6

@@ -24,9 +24,10 @@ def test_heat_push_arches_and_takes_the_push_as_in_3d():
     / 1.265 mm (+1.6% against the reduced mesh, -2.0% against coarse plus the reduced
     mesh's 3.6%: tolerance 6%; [1.240 / 1.195 / 1.239]; before 2026-12-13 the rod's load
     was linear in the penetration and its tips sank 0.15 mm: 1.184); sideways travel at
-    0.45 s 0.600 / 0.601 / 0.604 mm (-0.2%, -0.7%: tolerance 3%; [0.605 / 0.600 /
-    0.603]; 0.594 at atol 1e-6, the push response is the most tolerance-sensitive
-    number here). What follows (the fall and the rolling toward the convex side) is the
+    0.45 s 0.605 / 0.601 / 0.604 mm (+0.7%, +0.2%: tolerance 3%; rod and reduced mesh
+    re-measured 2026-12-23, the rod read 0.600 on 2026-12-14; [0.605 / 0.600 / 0.603];
+    0.594 at atol 1e-6, the push response is the most tolerance-sensitive number
+    here). What follows (the fall and the rolling toward the convex side) is the
     slow test below: the fall is where the 3D model's steps are smallest (~4 of its 7
     minutes on the 2-core machine)."""
     (rod, rod_at), (fem, fem_at) = _both("heat-push", 0.45, "16x1x18")
