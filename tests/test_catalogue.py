@@ -5,7 +5,6 @@ test_compare_tracks.py (the same 5 s run would otherwise be made twice)."""
 
 import math
 
-import numpy as np
 import pytest
 
 from rodmodel import simulate
