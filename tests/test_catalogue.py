@@ -1,6 +1,6 @@
 """The locomotion modes of the paper's catalogue go the way DESIGN.md says (rod model,
-coarse settings: 16 elements, short runs). Backward rolling's reversal is held, with
-the rod model's own direction before and after it, to the stored 3D run in
+coarse settings: 16 elements, short runs). Backward rolling's direction before and after its
+reversal is asserted on the rod model's run against the stored 3D track, in
 test_compare_tracks.py (the same 5 s run would otherwise be made twice)."""
 
 import math

@@ -117,8 +117,8 @@ def test_phototropic_start_agrees_with_the_3d_model():
     the light's 0.05 s ramp and the first creep into the bend: rod / 3D reduced / 3D
     coarse 1.528 / 1.386 / 1.439 mm (+10.2% against the reduced mesh; +6.2% against
     coarse plus the reduced mesh's 3.7%: 9.9%, rounded up: tolerance 12%; 3D with the
-    depth to the sections' surface; 2026-12-23, coarse 2026-12-14; 14 layers instead
-    of 10 gave 1.390, with 3/4 of the 3D run's 111 s: 146 s side by side). The travel
+    depth to the sections' surface; 2026-12-23, coarse 2026-12-14; 14 layers gave
+    1.390, its 3D run 146 s against 10 layers' 111 s, side by side). The travel
     from rest differs more, 2.75 / 2.36 mm at 0.2 s (+17%, not asserted): the rod model
     creeps into its bend faster while the light comes on (finite-strain Kelvin-Voigt of
     the strongly lit 3D material, README "Known discrepancies"). Distance rolled per

@@ -12,19 +12,22 @@ import pytest
 def _along_the_stored_3d_track(scene, until: float | None = None):
     """The rod model run from rest against the stored 3D track of the scene's physics
     (validation/reference_3d.toml), to the track's end or ``until`` (s): (the 3D point,
-    validation.compare.track_difference's result, its series as SI arrays)."""
+    the rod model's result, validation.compare.track_difference's result, its series
+    as SI arrays)."""
     import numpy as np
 
+    from validation.compare import track_difference
     from validation.reference import reference_for
-    from validation.report import rod_along_track
+    from validation.report import rod_run_for_track
 
     ref = reference_for(scene)
     assert ref is not None and ref.track is not None
     track = ref.track if until is None else {
         k: v[ref.track["time"] <= until + 1e-9] for k, v in ref.track.items()}
-    d = rod_along_track(scene, track)
+    r = rod_run_for_track(scene, track)
+    d = track_difference(r.t, r.x, r.scene, track)
     assert d["until"] == pytest.approx(track["time"][-1])
-    return ref, d, {k: np.asarray(v) for k, v in d["series"].items()}
+    return ref, r, d, {k: np.asarray(v) for k, v in d["series"].items()}
 
 
 def test_the_rod_model_curls_and_folds_as_the_stored_3d_19mm_rod_does():
@@ -46,7 +49,7 @@ def test_the_rod_model_curls_and_folds_as_the_stored_3d_19mm_rod_does():
     from rodmodel.scene import builtin_scene, with_updates
 
     scene = with_updates(builtin_scene("light-angle"), {"rod.length": "19 mm"})
-    _, d, sr = _along_the_stored_3d_track(scene)
+    _, _, d, sr = _along_the_stored_3d_track(scene)
     pre = sr["time"] <= 3.0 + 1e-9
     dist = np.max(np.abs(sr["distance"] - sr["reference_distance"])[pre])
     chord = np.max(np.abs(sr["chord"] - sr["reference_chord"])[pre])
@@ -63,7 +66,7 @@ def _steering_along_the_3d_track(until: float = 3.0):
     (validation/reference_3d.toml: coarse mesh, 5 s), and its series (SI arrays)."""
     from rodmodel.scene import builtin_scene
 
-    ref, d, series = _along_the_stored_3d_track(builtin_scene("steering"), until)
+    ref, _, d, series = _along_the_stored_3d_track(builtin_scene("steering"), until)
     assert ref.drifting and "heading" in ref.track
     return d, series
 
@@ -120,12 +123,18 @@ def test_the_rod_model_rolls_reverses_and_curls_as_the_stored_3d_backward_rollin
       resolution; tolerance 0.2 s), at 30.13 / 30.98 mm;
     - the speed over the last 0.5 s, back toward the start: -0.398 / -0.435 mm/s
       (-8.6%, the 3D rod still speeding up; tolerance 15%).
+    - its own direction (DESIGN.md's catalogue): toward +y over 1-2 s (heat and the
+      push), toward -y over the last 0.5 s (light from the right and residual heat).
     A rod model that did not reverse, or curled another way, fails."""
     import numpy as np
 
     from rodmodel.scene import builtin_scene
 
-    ref, d, sr = _along_the_stored_3d_track(builtin_scene("backward-rolling"))
+    ref, run, d, sr = _along_the_stored_3d_track(builtin_scene("backward-rolling"))
+    t, y = run.t, run.x.mean(axis=1)[:, 1]
+    v = np.gradient(y, t)
+    assert np.mean(v[(t > 1.0) & (t < 2.0)]) > 0  # heat + push: rolls right (+y)
+    assert np.mean(v[t > 4.5]) < 0  # light from the right + residual heat: rolls left
     assert ref.drifting and ref.mesh == "16x1x18"
     assert d["until"] == pytest.approx(5.0)
     assert d["distance"] < 0.10

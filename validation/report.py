@@ -162,18 +162,23 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             "rod_run_time_s": float(base.attrs["run_time_s"])}
 
 
-def rod_along_track(scene, track: dict, quick: bool = False, progress: bool = False) -> dict:
+def rod_run_for_track(scene, track: dict, quick: bool = False, progress: bool = False):
     """The rod model run from the scene's start to the end of a stored 3D track (its
-    own duration at quick settings) and compared with it (validation.compare.
-    track_difference): until (s), distance and curl (relative), speed and reference_speed
-    (m/s, over the last 0.5 s)."""
+    own duration at quick settings): the rod model's result."""
     from rodmodel.simulation import simulate
 
+    end = scene.run.duration if quick else float(track["time"][-1])
+    return simulate(with_updates(scene, {"run.duration": f"{end} s",
+                                         "run.stop_when_steady": False}), progress=progress)
+
+
+def rod_along_track(scene, track: dict, quick: bool = False, progress: bool = False) -> dict:
+    """`rod_run_for_track` compared with the track (validation.compare.
+    track_difference): until (s), distance and curl (relative), speed and reference_speed
+    (m/s, over the last 0.5 s)."""
     from .compare import track_difference
 
-    end = scene.run.duration if quick else float(track["time"][-1])
-    r = simulate(with_updates(scene, {"run.duration": f"{end} s",
-                                      "run.stop_when_steady": False}), progress=progress)
+    r = rod_run_for_track(scene, track, quick, progress)
     return track_difference(r.t, r.x, r.scene, track)
 
 
