@@ -42,8 +42,9 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numpy as np
+import jax
 import jax.numpy as jnp
+import numpy as np
 
 
 class PenaltyFoundation(NamedTuple):
@@ -96,14 +97,14 @@ _THETA = 0.5 * np.pi * (_THETA_X + 1.0)
 _THETA_W = 0.5 * np.pi * _THETA_W * np.sin(_THETA)
 
 
-def penetration_moments(q0, q1, q2, lo, hi):
-    """int P+^(3/2) ds, int s P+^(3/2) ds and int P+^(1/2) ds over [lo, hi] of the
-    penetration P(s) = q0 + q1 s + q2 s^2, each (n,). The real roots of P and its vertex
-    cut [lo, hi] into at most four pieces, on each of which P has one sign and is
-    monotone; each piece is integrated by Gauss-Legendre in theta after
-    s = a + (b - a)(1 - cos theta)/2, under which P vanishes like theta^2 at a root end,
-    so the integrands are smooth (6 points: 2e-4 of the largest value over random
-    quadratics, tests/test_contact.py)."""
+def _moment_integrals(q0, q1, q2, lo, hi):
+    """Over [lo, hi], for the penetration P(s) = q0 + q1 s + q2 s^2: the integrals of
+    P+^(3/2) and s P+^(3/2) (a list of 2), of s^k P+^(1/2) (k = 0..3) and of
+    s^k P+^(-1/2) (k = 0..2), each (n,). The real roots of P and its vertex cut
+    [lo, hi] into at most four pieces, on each of which P has one sign and is monotone;
+    each piece is integrated by Gauss-Legendre in theta after s = a + (b - a)(1 -
+    cos theta)/2, under which P vanishes like theta^2 at a root end, so the integrands
+    (P^(-1/2) ds too) are smooth."""
     disc = q1**2 - 4.0 * q0 * q2
     root = jnp.sqrt(jnp.where(disc > 0, disc, 0.0))
     # the numerically stable pair of roots: qq / q2 and q0 / qq
@@ -113,18 +114,48 @@ def penetration_moments(q0, q1, q2, lo, hi):
     r2 = jnp.where(real, jnp.clip(_safe_divide(q0, qq, lo), lo, hi), lo)
     vertex = jnp.clip(_safe_divide(-q1, 2.0 * q2, lo), lo, hi)
     cuts = jnp.sort(jnp.stack([lo, r1, r2, vertex, hi]), axis=0)
-    m32 = m32s = m12 = 0.0
-    for k in range(4):
-        a, b = cuts[k][:, None], cuts[k + 1][:, None]
-        s = a + (b - a) * (0.5 - 0.5 * np.cos(_THETA))
-        w = 0.5 * (b - a) * _THETA_W
-        P = q0[:, None] + s * (q1[:, None] + s * q2[:, None])
-        on = P > 0
-        sqrt_p = jnp.where(on, jnp.sqrt(jnp.where(on, P, 1.0)), 0.0)
-        m32 = m32 + jnp.sum(w * P * sqrt_p, axis=1)
-        m32s = m32s + jnp.sum(w * s * P * sqrt_p, axis=1)
-        m12 = m12 + jnp.sum(w * sqrt_p, axis=1)
+    a, b = cuts[:-1][..., None], cuts[1:][..., None]  # (4, n, 1): the pieces
+    s = a + (b - a) * (0.5 - 0.5 * np.cos(_THETA))  # (4, n, points)
+    w = 0.5 * (b - a) * _THETA_W
+    P = q0[:, None] + s * (q1[:, None] + s * q2[:, None])
+    on = P > 0
+    sqrt_p = jnp.where(on, jnp.sqrt(jnp.where(on, P, 1.0)), 0.0)
+    wh = w * sqrt_p
+    wi = jnp.where(on, w / jnp.where(on, sqrt_p, 1.0), 0.0)
+    total = lambda f: jnp.sum(f, axis=(0, 2))  # noqa: E731
+    return ([total(wh * P), total(wh * P * s)], [total(wh * s**k) for k in range(4)],
+            [total(wi * s**k) for k in range(3)])
+
+
+@jax.custom_jvp
+def penetration_moments(q0, q1, q2, lo, hi):
+    """int P+^(3/2) ds, int s P+^(3/2) ds and int P+^(1/2) ds over [lo, hi] of the
+    penetration P(s) = q0 + q1 s + q2 s^2, each (n,), by `_moment_integrals` (6 points
+    per piece: 2e-4 of the largest value over random quadratics, tests/test_contact.py).
+
+    Differentiated as the integrals themselves (Leibniz; P+ vanishes at the roots, so
+    only the ends lo, hi add terms): d/dq_k int P+^(3/2) = 3/2 int s^k P+^(1/2) and
+    d/dq_k int P+^(1/2) = 1/2 int s^k P+^(-1/2), integrals the primal pass makes
+    anyway. A tangent then costs a few products per patch instead of a pass through
+    the quadrature's points (a quarter of the implicit integrators' Jacobian)."""
+    (m32, m32s), (m12, *_), _ = _moment_integrals(q0, q1, q2, lo, hi)
     return m32, m32s, m12
+
+
+@penetration_moments.defjvp
+def _penetration_moments_jvp(primals, tangents):
+    q0, q1, q2, lo, hi = primals
+    d0, d1, d2, dlo, dhi = tangents
+    (m32, m32s), h, mh = _moment_integrals(q0, q1, q2, lo, hi)
+
+    def ends(s):  # the integrands at an end: P+^(3/2), s P+^(3/2), P+^(1/2)
+        sp = jnp.sqrt(jnp.maximum(q0 + s * (q1 + s * q2), 0.0))
+        return sp**3, s * sp**3, sp
+
+    end = [i_hi * dhi - i_lo * dlo for i_hi, i_lo in zip(ends(hi), ends(lo))]
+    return (m32, m32s, h[0]), (1.5 * (d0 * h[0] + d1 * h[1] + d2 * h[2]) + end[0],
+                               1.5 * (d0 * h[1] + d1 * h[2] + d2 * h[3]) + end[1],
+                               0.5 * (d0 * mh[0] + d1 * mh[1] + d2 * mh[2]) + end[2])
 
 
 def _parabola(x, t_l, t_r, s, l0):

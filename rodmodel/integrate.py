@@ -289,10 +289,10 @@ class KinematicESDIRK(_BlockSolver):
       rod's own dynamics (lift-off and touch-down at real density), not an error
       estimate that overstates the stiff components;
     - the previous step's last stage rate in the predictor instead of f(y0) (4.54
-      against 4.73 s), and the contact's penetration moments with their derivative
-      from the integrals themselves (Leibniz) instead of through the quadrature (its 19
-      products 1.03 -> 0.56 ms alone, the run 4.80 against 4.73 s): within the
-      benchmark's spread."""
+      against 4.73 s): within the benchmark's spread. (The contact's penetration
+      moments differentiated as integrals, tried then beside a 3D run and read as
+      4.80 against 4.73 s, are kept since 2026-12-24: measured alone and pinned to one
+      core, 2.80 -> 2.46 s for this run, `rodmodel.contact.penetration_moments`.)"""
 
     kinematic_columns: tuple = eqx.field(static=True)
     kinematic_rates: Any = eqx.field(static=True)

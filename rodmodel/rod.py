@@ -23,9 +23,10 @@ load-free strains (sigma*_3, kappa*) are instead the 3D model's multiplicative l
 reduced to each section (`stimulus.finite_section`): stiffer where the material is
 contracted, and state dependent as the rod turns under the light; shear and twist
 keep the linear law. The internal forces and couples
-are the virtual work of these stresses, -(d strain / d config)^T l0 (n, m), obtained
-with one JVP (strain rates) and one VJP (the transpose) of the strain map; the
-eigenstrain (sigma*, kappa*) enters as a given field, not through the variation, which
+are the virtual work of these stresses, -(d strain / d config)^T l0 (n, m), with the
+strain rates from the same derivative of the strain map, written out (`strain_tangent`,
+`strain_cotangent`; tests/test_rod_physics.py holds them to JAX's JVP and VJP of
+`strains`); the eigenstrain (sigma*, kappa*) enters as a given field, not through the variation, which
 is what lets the lab-fixed stimulus drive the rolling (it is not a potential force).
 
 State (scaled, see `Scales`): an (N+1, W) array, one block row per node i holding
@@ -38,6 +39,7 @@ block tridiagonal (see integrate.BlockTridiagonal).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -326,17 +328,82 @@ def elastic_resultants(sig_e, kap_e, w, stiff, p: RodParams):
     return n, lagged_couple(m, w, p)
 
 
+class StrainMap(NamedTuple):
+    """The strains of a configuration and what their variation needs (`strain_map`):
+    frames R (N,3,3), body edge vectors eps = R^T e (N,3), the frames' relative
+    rotations R_j^T R_{j+1} (N-1,3,3) and their rotation vectors theta (N-1,3), with
+    the strains sigma (N,3) and kappa (N-1,3) of `strains`."""
+
+    R: jax.Array
+    eps: jax.Array
+    R_rel: jax.Array
+    theta: jax.Array
+    sigma: jax.Array
+    kappa: jax.Array
+
+
+def strain_map(x, q, p: RodParams) -> StrainMap:
+    """`strains` of nodes x (N+1,3) and unit quaternions q (N,4), with the parts of its
+    derivative (`strain_tangent`, `strain_cotangent`)."""
+    R = rot.to_matrix(q)
+    eps = jnp.einsum("nij,ni->nj", R, (x[1:] - x[:-1]) / p.l0)
+    theta = rot.log(rot.multiply(rot.conjugate(q[:-1]), q[1:]))
+    R_rel = jnp.einsum("nki,nkj->nij", R[:-1], R[1:])
+    return StrainMap(R, eps, R_rel, theta, eps - jnp.array([0.0, 0.0, 1.0]), theta / p.l0)
+
+
+def _inverse_right_jacobian(theta, u, transpose: bool = False):
+    """J_r(theta)^-1 u (or its transpose), the map from a body rotation increment delta
+    of exp(theta) to the increment of log(exp(theta) exp(delta)): u + 1/2 theta x u +
+    c (theta x (theta x u)), c = 1/|theta|^2 - cot(|theta|/2) / (2 |theta|) (the
+    transpose flips the middle term's sign); theta, u (n,3)."""
+    t2 = jnp.sum(theta**2, axis=-1, keepdims=True)
+    small = t2 < 1e-6
+    tt = jnp.sqrt(jnp.where(small, 1.0, t2))  # the unselected branch stays finite
+    # series of c below |theta| = 1e-3 (its next term is theta^4 / 30240)
+    c = jnp.where(small, 1.0 / 12.0 + t2 / 720.0,
+                  1.0 / jnp.where(small, 1.0, t2) - 0.5 / (tt * jnp.tan(0.5 * tt)))
+    half = -0.5 if transpose else 0.5
+    tu = jnp.cross(theta, u)
+    return u + half * tu + c * jnp.cross(theta, tu)
+
+
+def strain_tangent(g: StrainMap, dx, dphi, p: RodParams):
+    """The strains' variation (dsigma (N,3), dkappa (N-1,3)) under node displacements
+    dx (N+1,3) and body rotations dphi (N,3) of the frames (R -> R exp([dphi]x)):
+    dsigma_i = R_i^T (dx_{i+1} - dx_i) / l0 + eps_i x dphi_i and
+    dkappa_j = J_r(theta_j)^-1 (dphi_{j+1} - R_rel,j^T dphi_j) / l0. With (dx, dphi) =
+    (v, omega) it is the strain rate."""
+    dsig = jnp.einsum("nij,ni->nj", g.R, (dx[1:] - dx[:-1]) / p.l0) + jnp.cross(g.eps, dphi)
+    turned = jnp.einsum("nij,ni->nj", g.R_rel, dphi[:-1])  # R_rel^T dphi_j
+    return dsig, _inverse_right_jacobian(g.theta, dphi[1:] - turned) / p.l0
+
+
+def strain_cotangent(g: StrainMap, n, m, p: RodParams):
+    """The transpose of `strain_tangent`: the generalized forces (on dx (N+1,3), on
+    dphi (N,3)) of stress-like weights n (N,3) on dsigma and m (N-1,3) on dkappa, so
+    that n . dsigma + m . dkappa = gx . dx + gphi . dphi."""
+    Rn = jnp.einsum("nij,nj->ni", g.R, n) / p.l0
+    zero = jnp.zeros((1, 3))
+    gx = jnp.concatenate([zero, Rn]) - jnp.concatenate([Rn, zero])
+    mu = _inverse_right_jacobian(g.theta, m, transpose=True) / p.l0
+    gphi = jnp.cross(n, g.eps) + jnp.concatenate([zero, mu]) \
+        - jnp.concatenate([jnp.einsum("nij,nj->ni", g.R_rel, mu), zero])
+    return gx, gphi
+
+
 def internal_loads(x, v, q, w, mean_eps, kstar, p: RodParams, stiff=None):
     """Elastic + viscous nodal forces (N+1,3) lab and element couples (N,3) body
-    (stiff: see `section_law`)."""
-    zero = jnp.zeros((p.n, 3))
-    fn = lambda xx, ph: strains(xx, q, ph, p)  # noqa: E731
+    (stiff: see `section_law`): the virtual work -(d strain / d config)^T l0 (n, m) of
+    the stresses, with the strain rates from the same map (`strain_tangent`,
+    `strain_cotangent`, written out: ~5x fewer operations than a JVP and a VJP of
+    `strains`, which is what the implicit integrators' Jacobians are products of)."""
+    g = strain_map(x, q, p)
     if p.has_damping:
-        (sig, kap), (dsig, dkap) = jax.jvp(fn, (x, zero), (v, w))
+        dsig, dkap = strain_tangent(g, v, w, p)
     else:
-        sig, kap = fn(x, zero)
-        dsig, dkap = jnp.zeros_like(sig), jnp.zeros_like(kap)
-    sig_e, kap_e = elastic_strains(sig, kap, mean_eps, kstar)
+        dsig, dkap = jnp.zeros_like(g.sigma), jnp.zeros_like(g.kappa)
+    sig_e, kap_e = elastic_strains(g.sigma, g.kappa, mean_eps, kstar)
     if p.has_elastic_lag:  # the lag turns the elastic couple alone
         n_el, m_el = elastic_resultants(sig_e, kap_e, w, stiff, p)
         n_v, m_v = section_stresses(p.beta * dsig, p.beta_kappa * dkap, stiff, p)
@@ -344,8 +411,7 @@ def internal_loads(x, v, q, w, mean_eps, kstar, p: RodParams, stiff=None):
     else:  # one call: the section law is linear in the strains at given stiffness
         n_stress, m_stress = section_stresses(
             sig_e + p.beta * dsig, p.elastic_kappa * kap_e + p.beta_kappa * dkap, stiff, p)
-    _, vjp = jax.vjp(fn, x, zero)
-    gx, gphi = vjp((p.l0 * n_stress, p.l0 * m_stress))
+    gx, gphi = strain_cotangent(g, p.l0 * n_stress, p.l0 * m_stress, p)
     return -gx, -gphi
 
 
@@ -431,12 +497,11 @@ def _elastic_energy(sig_e, kap_e, stiff, p: RodParams):
 
 def strain_rates(y, p: RodParams):
     """Unit quaternions (N, 4), strains (sigma (N,3), kappa (N-1,3)) and their rates
-    (1/s, 1/(m s)) of an SI state y (N+1, W): `strains` and its JVP along (v, omega)."""
-    N = p.n
-    qn = rot.normalize(y[:N, Q])
-    fn = lambda xx, ph: strains(xx, qn, ph, p)  # noqa: E731
-    strain, rate = jax.jvp(fn, (y[:, X], jnp.zeros((N, 3))), (y[:, V], y[:N, W]))
-    return qn, strain, rate
+    (1/s, 1/(m s)) of an SI state y (N+1, W): `strain_map` and its tangent along
+    (v, omega)."""
+    qn = rot.normalize(y[:p.n, Q])
+    g = strain_map(y[:, X], qn, p)
+    return qn, (g.sigma, g.kappa), strain_tangent(g, y[:, V], y[:p.n, W], p)
 
 
 def viscous_power(dsig, dkap, stiff, p: RodParams):

@@ -15,26 +15,76 @@ from rodmodel.scene import builtin_scene, with_updates
 jax.config.update("jax_enable_x64", True)
 
 
+def _random_quadratics(n, seed=0):
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(3, n)) * np.array([1.0, 3.0, 10.0])[:, None]
+    q[2] *= rng.random(n) > 0.2  # some linear ones
+    lo = np.where(rng.random(n) < 0.3, 0.0, -0.5)
+    return q, lo, np.full(n, 0.5)
+
+
+def _fine_moments(q, lo, hi):
+    """The three moments by a trapezoid rule on 20,001 points (numpy)."""
+    s = lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, 20_001)[None, :]
+    P = np.maximum(0.0, q[0][:, None] + q[1][:, None] * s + q[2][:, None] * s**2)
+    return np.array([np.trapezoid(P**1.5, s, axis=1), np.trapezoid(s * P**1.5, s, axis=1),
+                     np.trapezoid(np.sqrt(P), s, axis=1)])
+
+
 def test_penetration_moments_match_quadrature():
     """int P+^(3/2) ds, int s P+^(3/2) ds and int P+^(1/2) ds of random quadratics (no
     roots, one, two, linear, flat; vertices inside and outside) against a fine
     trapezoid rule."""
-    rng = np.random.default_rng(0)
-    n = 300
-    q = rng.normal(size=(3, n)) * np.array([1.0, 3.0, 10.0])[:, None]
-    q[2] *= rng.random(n) > 0.2  # some linear ones
-    lo = np.where(rng.random(n) < 0.3, 0.0, -0.5)
-    hi = np.full(n, 0.5)
+    q, lo, hi = _random_quadratics(300)
     got = np.array(penetration_moments(*(jnp.asarray(a) for a in (*q, lo, hi))))
     # 20,001 points: 2e-7 of the largest value from 200,001 (its root ends converge as
     # h^1.5), far inside the tolerance below
-    u = np.linspace(0.0, 1.0, 20_001)
-    s = lo[:, None] + (hi - lo)[:, None] * u[None, :]  # (n, m)
-    P = np.maximum(0.0, q[0][:, None] + q[1][:, None] * s + q[2][:, None] * s**2)
-    want = np.array([np.trapezoid(P**1.5, s, axis=1), np.trapezoid(s * P**1.5, s, axis=1),
-                     np.trapezoid(np.sqrt(P), s, axis=1)])
+    want = _fine_moments(q, lo, hi)
     scale = np.abs(want).max(axis=1, keepdims=True)
     np.testing.assert_array_less(np.abs(got - want) / scale, 5e-4)
+
+
+def _exact_moments(q, lo, hi):
+    """The three moments of one quadratic by adaptive quadrature (scipy), split at the
+    real roots: accurate to ~1e-12, where the trapezoid rule's root ends are not."""
+    from scipy.integrate import quad
+
+    roots = [r.real for r in np.roots(q[::-1]) if abs(r.imag) < 1e-14 and lo < r.real < hi] \
+        if np.any(q[1:]) else []
+    P = lambda s: max(0.0, q[0] + q[1] * s + q[2] * s * s)  # noqa: E731
+    kw = dict(points=roots or None, epsabs=1e-14, epsrel=1e-12, limit=200)
+    return np.array([quad(lambda s: P(s)**1.5, lo, hi, **kw)[0],
+                     quad(lambda s: s * P(s)**1.5, lo, hi, **kw)[0],
+                     quad(lambda s: np.sqrt(P(s)), lo, hi, **kw)[0]])
+
+
+def test_penetration_moments_derivatives_are_the_integrals_own():
+    """The moments' JVP (Leibniz, `penetration_moments`' custom rule) along each of
+    q0, q1, q2, lo, hi against central differences of the integrals by adaptive
+    quadrature: within 1% of the largest value of each (the error is the 6-point
+    quadrature's of the derivative integrals, the P+^(-1/2) one the hardest: 9.4e-4 at
+    most on these 60 quadratics, 7.1e-3 over 1,000, measured 2026-12-24; the ends'
+    terms are exact); a wrong rule (the 3/2 missing) is off by a third."""
+    q, lo, hi = _random_quadratics(60, seed=1)
+    args = [jnp.asarray(a) for a in (*q, lo, hi)]
+    h = 1e-6
+    for k in range(5):
+        t = [jnp.zeros_like(a) for a in args]
+        t[k] = jnp.ones_like(args[k])
+        _, got = jax.jvp(lambda *a: jnp.stack(penetration_moments(*a)), args, t)
+        want = []
+        for i in range(q.shape[1]):
+            a = np.array([q[0, i], q[1, i], q[2, i], lo[i], hi[i]])
+            up, down = a.copy(), a.copy()
+            up[k] += h
+            down[k] -= h
+            want.append((_exact_moments(up[:3], *up[3:]) - _exact_moments(down[:3], *down[3:]))
+                        / (2 * h))
+        want = np.array(want).T
+        scale = np.abs(want).max(axis=1, keepdims=True)
+        np.testing.assert_array_less(np.abs(np.asarray(got) - want) / scale, 1e-2)
+        if k == 0:  # d/dq0 int P+^(3/2) = 3/2 int P+^(1/2): without the 3/2 it fails
+            assert np.max(np.abs(np.asarray(got[0]) / 1.5 - want[0]) / scale[0]) > 0.3
 
 
 def _resting_arc(n_elements: int, bottom_in_element: float, rc: float, depth: float):

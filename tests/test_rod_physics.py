@@ -298,3 +298,53 @@ def test_vector_field_is_objective():
     np.testing.assert_allclose(fr[:, 0:3], f[:, 0:3] @ Rm.T, atol=1e-9)
     np.testing.assert_allclose(fr[:, 3:6], f[:, 3:6] @ Rm.T, rtol=1e-7, atol=1e-9 * np.abs(f[:, 3:6]).max())
     np.testing.assert_allclose(fr[:8, 10:13], f[:8, 10:13], rtol=1e-7, atol=1e-9 * np.abs(f[:8, 10:13]).max())
+
+
+def test_written_out_strain_derivative_is_the_strain_maps_own():
+    """`strain_tangent` and `strain_cotangent` (the internal loads' derivative of the
+    strains, written out) against JAX's JVP and VJP of `strains`, the strains' own
+    definition, on a rod bent and twisted far from straight (relative rotations up to
+    2.9 rad, one exactly zero and one of 1e-5 rad, where the inverse right Jacobian
+    takes its series); and their own derivatives, which the implicit integrators'
+    Jacobians are made of."""
+    scene = Scene(rod=Rod(density=1e6), rod_model=RodModelSettings(n_elements=7))
+    p = rod.make_params(scene)
+    key = jax.random.split(jax.random.PRNGKey(3), 6)
+    x = jax.random.normal(key[0], (8, 3)) * float(p.l0)
+    axes = jax.random.normal(key[1], (7, 3))
+    angles = jnp.array([0.0, 1.2, 2.9, 2.9, 1e-5, -0.7, 2.0])  # turn of q_j+1 from q_j
+    q = [jnp.array([1.0, 0.0, 0.0, 0.0])]
+    for j in range(6):
+        a = axes[j] / jnp.linalg.norm(axes[j])
+        q.append(rot.multiply(q[-1], jnp.concatenate(
+            [jnp.cos(angles[j + 1] / 2)[None], jnp.sin(angles[j + 1] / 2) * a])))
+    q = jnp.stack(q)
+    dx = jax.random.normal(key[2], x.shape)
+    dphi = jax.random.normal(key[3], (7, 3))
+    n = jax.random.normal(key[4], (7, 3))
+    m = jax.random.normal(key[5], (6, 3))
+
+    by_ad = lambda xx, ph: rod.strains(xx, q, ph, p)  # noqa: E731
+    g = rod.strain_map(x, q, p)
+    sig, kap = by_ad(x, jnp.zeros((7, 3)))
+    np.testing.assert_allclose(g.sigma, sig, atol=1e-14)
+    np.testing.assert_allclose(g.kappa, kap, atol=1e-10 * float(jnp.abs(kap).max()))
+    _, tangent = jax.jvp(by_ad, (x, jnp.zeros((7, 3))), (dx, dphi))
+    for got, want in zip(rod.strain_tangent(g, dx, dphi, p), tangent):
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12 * float(jnp.abs(want).max()))
+    _, vjp = jax.vjp(by_ad, x, jnp.zeros((7, 3)))
+    for got, want in zip(rod.strain_cotangent(g, n, m, p), vjp((n, m))):
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12 * float(jnp.abs(want).max()))
+
+    # second derivatives: the cotangent's JVP along the configuration, both ways
+    def written(xx, qq):
+        return rod.strain_cotangent(rod.strain_map(xx, qq, p), n, m, p)
+
+    def derived(xx, qq):
+        return jax.vjp(lambda a, b: rod.strains(a, qq, b, p), xx, jnp.zeros((7, 3)))[1]((n, m))
+
+    dq = 0.5 * rot.multiply(q, jnp.concatenate([jnp.zeros((7, 1)), dphi], axis=-1))
+    _, d_written = jax.jvp(written, (x, q), (dx, dq))
+    _, d_derived = jax.jvp(derived, (x, q), (dx, dq))
+    for got, want in zip(d_written, d_derived):
+        np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-10 * float(jnp.abs(want).max()))
