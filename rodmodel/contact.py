@@ -137,7 +137,11 @@ def penetration_moments(q0, q1, q2, lo, hi):
     only the ends lo, hi add terms): d/dq_k int P+^(3/2) = 3/2 int s^k P+^(1/2) and
     d/dq_k int P+^(1/2) = 1/2 int s^k P+^(-1/2), integrals the primal pass makes
     anyway. A tangent then costs a few products per patch instead of a pass through
-    the quadrature's points (a quarter of the implicit integrators' Jacobian)."""
+    the quadrature's points, which was a quarter of the floating-point work of the
+    implicit integrators' Jacobian products (1.2 of 4.6 Mflop at 50 elements). The
+    6-point rule gives these derivative integrals less accurately than the moments
+    (the P+^(-1/2) one to 7e-3 of the largest value at worst): Newton's iterations and
+    the steady solves converge to the same states with it."""
     (m32, m32s), (m12, *_), _ = _moment_integrals(q0, q1, q2, lo, hi)
     return m32, m32s, m12
 

@@ -26,8 +26,8 @@ keep the linear law. The internal forces and couples
 are the virtual work of these stresses, -(d strain / d config)^T l0 (n, m), with the
 strain rates from the same derivative of the strain map, written out (`strain_tangent`,
 `strain_cotangent`; tests/test_rod_physics.py holds them to JAX's JVP and VJP of
-`strains`); the eigenstrain (sigma*, kappa*) enters as a given field, not through the variation, which
-is what lets the lab-fixed stimulus drive the rolling (it is not a potential force).
+`strains`); the eigenstrain (sigma*, kappa*) enters as a given field, not through the
+variation, which is what lets the lab-fixed stimulus drive the rolling (it is not a potential force).
 
 State (scaled, see `Scales`): an (N+1, W) array, one block row per node i holding
 [x_i (3), v_i (3), q_i (4), omega_i (3)] and, with a response time, the lagged
@@ -396,8 +396,9 @@ def internal_loads(x, v, q, w, mean_eps, kstar, p: RodParams, stiff=None):
     """Elastic + viscous nodal forces (N+1,3) lab and element couples (N,3) body
     (stiff: see `section_law`): the virtual work -(d strain / d config)^T l0 (n, m) of
     the stresses, with the strain rates from the same map (`strain_tangent`,
-    `strain_cotangent`, written out: ~5x fewer operations than a JVP and a VJP of
-    `strains`, which is what the implicit integrators' Jacobians are products of)."""
+    `strain_cotangent`, written out: 2.7x fewer floating-point operations than a JVP
+    and a VJP of `strains`, 67 against 182 kflop at 50 elements, and their products,
+    which the implicit integrators' Jacobians are made of, 1.6 against 3.3 Mflop)."""
     g = strain_map(x, q, p)
     if p.has_damping:
         dsig, dkap = strain_tangent(g, v, w, p)

@@ -312,12 +312,12 @@ def test_written_out_strain_derivative_is_the_strain_maps_own():
     key = jax.random.split(jax.random.PRNGKey(3), 6)
     x = jax.random.normal(key[0], (8, 3)) * float(p.l0)
     axes = jax.random.normal(key[1], (7, 3))
-    angles = jnp.array([0.0, 1.2, 2.9, 2.9, 1e-5, -0.7, 2.0])  # turn of q_j+1 from q_j
+    angles = jnp.array([1.2, 0.0, 2.9, 1e-5, -0.7, 2.0])  # turn of q_j+1 from q_j
     q = [jnp.array([1.0, 0.0, 0.0, 0.0])]
     for j in range(6):
         a = axes[j] / jnp.linalg.norm(axes[j])
         q.append(rot.multiply(q[-1], jnp.concatenate(
-            [jnp.cos(angles[j + 1] / 2)[None], jnp.sin(angles[j + 1] / 2) * a])))
+            [jnp.cos(angles[j] / 2)[None], jnp.sin(angles[j] / 2) * a])))
     q = jnp.stack(q)
     dx = jax.random.normal(key[2], x.shape)
     dphi = jax.random.normal(key[3], (7, 3))
