@@ -288,6 +288,10 @@ class KinematicESDIRK(_BlockSolver):
       304 steps, each one Newton solve dearer. The short steps of the start are the
       rod's own dynamics (lift-off and touch-down at real density), not an error
       estimate that overstates the stiff components;
+    - the second iteration of each stage on the first one's Newton matrix (a chord
+      step: a residual, one product and a block solve), 2026-12-24: 623 steps (104
+      rejected) instead of 311 (32), the stages failing to converge: the matrix of the
+      stage's first iterate is already too far off at its second;
     - the previous step's last stage rate in the predictor instead of f(y0) (4.54
       against 4.73 s): within the benchmark's spread. (The contact's penetration
       moments differentiated as integrals, tried then beside a 3D run and read as

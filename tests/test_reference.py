@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from rodmodel.scene import SceneError, builtin_scene, with_updates
-from validation.reference import (DEFAULT_PATH, load_points, reference_for, same_3d_law,
-                                  same_physics)
+from validation.reference import (DEFAULT_PATH, gap_for, load_gaps, load_points,
+                                  reference_for, same_3d_law, same_physics)
 
 
 def test_every_stored_point_loads_with_its_provenance():
@@ -391,3 +391,63 @@ def test_track_half_time_is_when_the_chord_passes_half_way():
     assert d["reference_half_time"] == pytest.approx(1.0, abs=1e-12)
     assert d["half_time"] == pytest.approx(1.2, abs=1e-12)
     assert d["distance"] < 1e-12
+
+
+def test_every_stored_gap_covers_stored_3d_points():
+    """Each [[gap]] (what the rod model misses where it is outside the target) is about
+    physics a stored 3D point was run for, and the points inside the target have none."""
+    gaps = load_gaps()
+    assert gaps and all(g.misses and g.would_take and g.see for g in gaps)
+    for g in gaps:
+        for s in g.scenes:
+            assert reference_for(s) is not None
+    base = builtin_scene("light-angle")
+    assert gap_for(base) == gaps[0]
+    assert gap_for(with_updates(base, {"light.angle": "45 deg", "rod_model.n_elements": 8}))
+    assert gap_for(with_updates(base, {"rod.diameter": "0.76 mm"})) is None  # -3.6%: inside
+
+
+@pytest.mark.parametrize("text, field", [
+    ('scene = "light-angle"\nsets = [{}]\nmisses = "m"\nwould_take = "w"', "missing .'see'"),
+    ('scene = "light-angle"\nsets = {}\nmisses = "m"\nwould_take = "w"\nsee = "s"', "gap 1.sets"),
+    ('scene = "light-angle"\nsets = [{}]\nmisses = " "\nwould_take = "w"\nsee = "s"',
+     "gap 1.misses"),
+    ('scene = "light-angle"\nsets = [{}]\nmisses = "m"\nwould_take = "w"\nsee = "s"\nx = 1',
+     "unknown key"),
+    ('scene = "light-angle"\nsets = [{ "rod.colour" = 1 }]\nmisses = "m"\nwould_take = "w"\n'
+     'see = "s"', "rod.colour"),
+])
+def test_a_bad_gap_is_refused_by_field(tmp_path, text, field):
+    path = tmp_path / "ref.toml"
+    path.write_text("[[gap]]\n" + text + "\n")
+    with pytest.raises(SceneError, match=field):
+        load_gaps(path)
+
+
+def test_the_report_names_what_the_rod_model_misses_outside_the_target():
+    """A targeted point outside the 5% target gets its stored gap under the table (what
+    the rod model misses and what it would take); one without a stored gap is said to be
+    not analysed; one inside the target, and every point of a quick report, get none."""
+    from validation.report import markdown
+
+    gap = gap_for(builtin_scene("light-angle"))
+
+    def row(angle, d, with_gap):
+        return {"light.angle": angle, "unit": "deg", "rod_steady_velocity": 1e-3,
+                "rod_refined_steady_velocity": 1e-3, "rod_numerical_error": 0.0,
+                "fem3d_steady_velocity": 1e-3 / (1 + d), "rod_vs_fem3d": d,
+                "fem3d_source": "fine (22080 hex), settled, mesh-converged",
+                "fem3d_unstable": False, "rod_status": "steady-state",
+                "rod_model_misses": gap.misses if with_gap else "",
+                "rod_model_would_take": gap.would_take if with_gap else "",
+                "rod_model_gap_see": gap.see if with_gap else ""}
+
+    case = {"figure": "fig11", "scene": "light-angle", "key": "light.angle", "paper": "p",
+            "targeted": True, "fem3d_mesh": None,
+            "rows": [row(60.0, -0.28, True), row(30.0, -0.34, False), row(75.0, 0.02, True)]}
+    text = markdown([case], quick=False)
+    assert f"- **light.angle = 60 deg** (-28.00%): *Misses:* {gap.misses}" in text
+    assert f"*What it would take:* {gap.would_take} (See {gap.see}.)" in text
+    assert "- **light.angle = 30 deg** (-34.00%): not analysed yet" in text
+    assert "light.angle = 75 deg**" not in text
+    assert "what it misses" not in markdown([case], quick=True)

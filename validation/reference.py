@@ -14,6 +14,11 @@ comparing a speed. One that keeps changing shape without running away (a long ro
 curls on for seconds) is stored with ``drifting = true``, no velocity and its
 ``track``, the distance it rolled and its end-to-end chord at a few times: the report
 compares the rod model's run with that track.
+
+The same file names, for the physics where the rod model is outside the validation
+target, what the rod model misses there and what it would take (``[[gap]]``, one per
+physics: `load_gaps`, `gap_for`), as measured; the report prints it under the points it
+covers.
 """
 
 from __future__ import annotations
@@ -27,8 +32,8 @@ from rodmodel.scene import (Scene, SceneError, builtin_scene, flat_fields, scene
                             with_updates)
 from rodmodel.units import to_si
 
-__all__ = ["ReferencePoint", "load_points", "same_physics", "same_3d_law", "reference_for",
-           "DEFAULT_PATH"]
+__all__ = ["ReferencePoint", "Gap", "load_points", "load_gaps", "same_physics", "same_3d_law",
+           "reference_for", "gap_for", "DEFAULT_PATH"]
 
 DEFAULT_PATH = Path(__file__).with_name("reference_3d.toml")
 _OPTIONAL = {"note", "extrapolated_velocity", "unstable", "radius_of_curvature", "drifting",
@@ -215,6 +220,55 @@ def load_points(path: Path | str = DEFAULT_PATH) -> list[ReferencePoint]:
     except (OSError, tomllib.TOMLDecodeError) as err:
         raise SceneError(f"3D reference points: cannot read {path}: {err}") from None
     return [_point(d, f"{path.name}: point {i + 1}") for i, d in enumerate(data.get("point", []))]
+
+
+_GAP_KEYS = {"scene", "sets", "misses", "would_take", "see"}
+
+
+@dataclass(frozen=True)
+class Gap:
+    """What the rod model misses against the 3D model for some physics, as measured:
+    ``scenes`` the built-in scene under each of the entry's ``sets`` of updates,
+    ``misses`` the physics it leaves out there, ``would_take`` what having it would
+    take, ``see`` where the measurements are."""
+
+    scenes: tuple = field(hash=False)
+    misses: str
+    would_take: str
+    see: str
+
+
+def load_gaps(path: Path | str = DEFAULT_PATH) -> list[Gap]:
+    """Every ``[[gap]]`` of the file, validated (keys, scene, updates) before use."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        raise SceneError(f"3D reference points: cannot read {path}: {err}") from None
+    gaps = []
+    for i, d in enumerate(data.get("gap", [])):
+        where = f"{path.name}: gap {i + 1}"
+        unknown, missing = sorted(set(d) - _GAP_KEYS), sorted(_GAP_KEYS - set(d))
+        if unknown:
+            raise SceneError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(_GAP_KEYS)}")
+        if missing:
+            raise SceneError(f"{where}: missing {missing}")
+        if not (isinstance(d["sets"], list) and d["sets"]
+                and all(isinstance(s, dict) for s in d["sets"])):
+            raise SceneError(f"{where}.sets: a list of --set tables, e.g. [{{}}, "
+                             "{ \"light.angle\" = \"45 deg\" }]")
+        for key in ("misses", "would_take", "see"):
+            if not (isinstance(d[key], str) and d[key].strip()):
+                raise SceneError(f"{where}.{key}: a non-empty text")
+        scenes = tuple(with_updates(builtin_scene(d["scene"]), dict(s)) for s in d["sets"])
+        gaps.append(Gap(scenes, d["misses"].strip(), d["would_take"].strip(), d["see"].strip()))
+    return gaps
+
+
+def gap_for(scene: Scene, gaps: list[Gap] | None = None) -> Gap | None:
+    """The stored gap of this scene's physics (`same_physics`), None if there is none."""
+    gaps = load_gaps() if gaps is None else gaps
+    return next((g for g in gaps if any(same_physics(s, scene) for s in g.scenes)), None)
 
 
 def same_physics(a: Scene, b: Scene, rtol: float = 1e-9) -> bool:

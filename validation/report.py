@@ -88,6 +88,11 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
     fine = run_map(refined(scene), [axis], progress=progress)
     scenes = map_scenes(scene, [axis])
     refs = [None] * len(scenes)  # the stored 3D points (none when fem3d runs here)
+    from .reference import gap_for, load_gaps
+
+    # what the rod model misses for each point's physics, where that was measured
+    known_gaps = load_gaps()
+    gaps = [gap_for(s, known_gaps) for s in scenes]
     if fem_mesh:
         from fem3d.simulate import simulate as simulate_fem
 
@@ -155,6 +160,9 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             "section_elastic_lag_s": tau_sv,
             "rod_section_viscosity_steady_velocity": v_sv,
             "rod_section_viscosity_vs_fem3d": relative_difference(v_sv, v3),
+            "rod_model_misses": gaps[i].misses if gaps[i] else "",
+            "rod_model_would_take": gaps[i].would_take if gaps[i] else "",
+            "rod_model_gap_see": gaps[i].see if gaps[i] else "",
         })
     return {"figure": case.figure, "scene": case.scene, "key": axis.key, "paper": case.paper,
             "targeted": case.targeted, "fem3d_mesh": fem_mesh, "section_mesh": section_mesh,
@@ -217,6 +225,7 @@ def markdown(cases: list[dict], quick: bool) -> str:
                   "rod + 3D section v (mm/s) [f, g, τ_e ms] | "
                   "its vs 3D | verdict | 3D source |",
                   "|---|---|---|---|---|---|---|---|---|---|"]
+        outside = []  # the targeted rows outside the target: what the rod model misses
         for r in c["rows"]:
             d = r["rod_vs_fem3d"]
             steady = r["rod_status"] in ("steady", "steady-state")
@@ -239,6 +248,8 @@ def markdown(cases: list[dict], quick: bool) -> str:
                 verdict = "trend only"
             else:
                 verdict = "within target" if abs(d) <= TARGET else "OUTSIDE target"
+                if abs(d) > TARGET:
+                    outside.append(r)
                 dsv = r.get("rod_section_viscosity_vs_fem3d", math.nan)
                 if math.isfinite(dsv):
                     verdict += "; with the 3D section " + (
@@ -263,7 +274,20 @@ def markdown(cases: list[dict], quick: bool) -> str:
                          f" | {_pct(d)} | {sv} | "
                          f"{_pct(r.get('rod_section_viscosity_vs_fem3d', math.nan))} | {verdict} | "
                          f"{r['fem3d_source'] or '—'} |")
-        lines += ["", f"![{c['figure']}]({c['figure']}.png)", ""]
+        lines += [""]
+        if outside and not quick:  # quick values are shapes only: nothing to explain
+            lines += ["Where the rod model is outside the target, what it misses and what it "
+                      "would take (as measured; `validation/reference_3d.toml`, `[[gap]]`):", ""]
+            for r in outside:
+                head = f"- **{key} = {r[key]:.4g} {r['unit']}** ({_pct(r['rod_vs_fem3d'])}):"
+                if r.get("rod_model_misses"):
+                    lines.append(f"{head} *Misses:* {r['rod_model_misses']} *What it would "
+                                 f"take:* {r['rod_model_would_take']} (See "
+                                 f"{r['rod_model_gap_see']}.)")
+                else:
+                    lines.append(f"{head} not analysed yet (no `[[gap]]` for this physics).")
+            lines += [""]
+        lines += [f"![{c['figure']}]({c['figure']}.png)", ""]
         if any("track_until" in r for r in c["rows"]):
             lines += ["Along the stored 3D tracks (distance rolled and end-to-end chord "
                       "against time, both models from the scene's start):", "",
