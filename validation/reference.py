@@ -214,12 +214,16 @@ def track_of_run(run, every: float = 0.1) -> dict:
 
 def load_points(path: Path | str = DEFAULT_PATH) -> list[ReferencePoint]:
     """Every point of the file, validated (scene, updates, mesh, units) before use."""
+    path, data = _read(path)
+    return [_point(d, f"{path.name}: point {i + 1}") for i, d in enumerate(data.get("point", []))]
+
+
+def _read(path: Path | str) -> tuple[Path, dict]:
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        return path, tomllib.loads(path.read_text())
     except (OSError, tomllib.TOMLDecodeError) as err:
         raise SceneError(f"3D reference points: cannot read {path}: {err}") from None
-    return [_point(d, f"{path.name}: point {i + 1}") for i, d in enumerate(data.get("point", []))]
 
 
 _GAP_KEYS = {"scene", "sets", "misses", "would_take", "see"}
@@ -240,11 +244,7 @@ class Gap:
 
 def load_gaps(path: Path | str = DEFAULT_PATH) -> list[Gap]:
     """Every ``[[gap]]`` of the file, validated (keys, scene, updates) before use."""
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as err:
-        raise SceneError(f"3D reference points: cannot read {path}: {err}") from None
+    path, data = _read(path)
     gaps = []
     for i, d in enumerate(data.get("gap", [])):
         where = f"{path.name}: gap {i + 1}"
