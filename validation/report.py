@@ -13,8 +13,10 @@ of the 13 mm rod costs hours on 2 cores, see the README's performance section), 
 with its mesh and whether it settled and is mesh-converged, and says "not run" where
 none was; nothing is assumed. Where a point has a 3D value, the report also gives
 the rod model with the finite section law and the 3D section's viscous and elastic
-bending couples (:func:`validation.section.slice_viscosity`, ``--section-mesh``). Writes
-``report.md``, ``report.json`` and one PNG per figure.
+bending couples (:func:`validation.section.slice_viscosity`, ``--section-mesh``). Under
+each figure every point outside the target gets what the rod model misses there and
+what it would take, as measured (:func:`validation.reference.gap_for`), or "not
+analysed yet". Writes ``report.md``, ``report.json`` and one PNG per figure.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from pathlib import Path
 
 from rodmodel.output import jsonable
 from rodmodel.scene import builtin_scene, with_updates
+
+from .reference import gap_for, load_gaps
 
 TARGET = 0.05  # rod model against the converged 3D velocity, Figs. 11-13
 
@@ -88,8 +92,6 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
     fine = run_map(refined(scene), [axis], progress=progress)
     scenes = map_scenes(scene, [axis])
     refs = [None] * len(scenes)  # the stored 3D points (none when fem3d runs here)
-    from .reference import gap_for, load_gaps
-
     # what the rod model misses for each point's physics, where that was measured
     known_gaps = load_gaps()
     gaps = [gap_for(s, known_gaps) for s in scenes]
