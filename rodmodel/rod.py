@@ -234,18 +234,6 @@ def to_si(y, p):
 
 
 # --------------------------------------------------------------------------- mechanics
-def strains(x, q, phi, p: RodParams):
-    """(sigma (N,3), kappa (N-1,3)) of nodes x (N+1,3) and frames q (N,4) varied by the
-    body rotation vectors phi (N,3) (phi = 0: the configuration itself)."""
-    qv = rot.multiply(q, rot.small_rotation(phi))
-    R = rot.to_matrix(qv)
-    e = (x[1:] - x[:-1]) / p.l0
-    sigma = jnp.einsum("nij,ni->nj", R, e) - jnp.array([0.0, 0.0, 1.0])
-    rel = rot.multiply(rot.conjugate(qv[:-1]), qv[1:])
-    kappa = rot.log(rel) / p.l0
-    return sigma, kappa
-
-
 def eigenstrain_field(t, R, p: RodParams):
     """Stimulus field per element: (mean axial eps* (N,), kappa* body (N,3))."""
     if p.n_sources == 0:
@@ -343,13 +331,23 @@ class StrainMap(NamedTuple):
 
 
 def strain_map(x, q, p: RodParams) -> StrainMap:
-    """`strains` of nodes x (N+1,3) and unit quaternions q (N,4), with the parts of its
+    """The strains of nodes x (N+1,3) and unit quaternions q (N,4), sigma = R^T e - e3
+    and kappa = log(q_j* q_j+1) / l0 (the module doc), with the parts of their
     derivative (`strain_tangent`, `strain_cotangent`)."""
     R = rot.to_matrix(q)
     eps = jnp.einsum("nij,ni->nj", R, (x[1:] - x[:-1]) / p.l0)
     theta = rot.log(rot.multiply(rot.conjugate(q[:-1]), q[1:]))
     R_rel = jnp.einsum("nki,nkj->nij", R[:-1], R[1:])
     return StrainMap(R, eps, R_rel, theta, eps - jnp.array([0.0, 0.0, 1.0]), theta / p.l0)
+
+
+def strains(x, q, phi, p: RodParams):
+    """(sigma (N,3), kappa (N-1,3)) of nodes x (N+1,3) and frames q (N,4) varied by the
+    body rotation vectors phi (N,3) (phi = 0: the configuration itself), the strains of
+    `strain_map`: the variational form whose JAX derivatives the written-out ones are
+    held to."""
+    g = strain_map(x, rot.multiply(q, rot.small_rotation(phi)), p)
+    return g.sigma, g.kappa
 
 
 def _inverse_right_jacobian(theta, u, transpose: bool = False):

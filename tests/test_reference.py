@@ -114,10 +114,15 @@ def test_reference_for_takes_the_finest_settled_run_of_a_point():
      'heading_deg = [0, -1, -2]', "one value per time"),
 ])
 def test_a_bad_point_is_refused_by_field(tmp_path, text, field):
+    _refused_by_field(tmp_path, "point", text, field, load_points)
+
+
+def _refused_by_field(tmp_path, table, text, field, load):
+    """A file of one [[table]] entry with ``text`` fails to ``load`` naming ``field``."""
     path = tmp_path / "ref.toml"
-    path.write_text("[[point]]\n" + text + "\n")
+    path.write_text(f"[[{table}]]\n" + text + "\n")
     with pytest.raises(SceneError, match=field):
-        load_points(path)
+        load(path)
 
 
 def test_steady_shapes_of_the_stored_state_and_the_rod_model():
@@ -418,10 +423,7 @@ def test_every_stored_gap_covers_stored_3d_points():
      'see = "s"', "rod.colour"),
 ])
 def test_a_bad_gap_is_refused_by_field(tmp_path, text, field):
-    path = tmp_path / "ref.toml"
-    path.write_text("[[gap]]\n" + text + "\n")
-    with pytest.raises(SceneError, match=field):
-        load_gaps(path)
+    _refused_by_field(tmp_path, "gap", text, field, load_gaps)
 
 
 def test_the_report_names_what_the_rod_model_misses_outside_the_target():

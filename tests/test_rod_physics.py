@@ -302,8 +302,8 @@ def test_vector_field_is_objective():
 
 def test_written_out_strain_derivative_is_the_strain_maps_own():
     """`strain_tangent` and `strain_cotangent` (the internal loads' derivative of the
-    strains, written out) against JAX's JVP and VJP of `strains`, the strains' own
-    definition, on a rod bent and twisted far from straight (relative rotations up to
+    strains, written out) against JAX's JVP and VJP of `strains`, the strains as a
+    function of the frames' body rotations (their variational form), on a rod bent and twisted far from straight (relative rotations up to
     2.9 rad, one exactly zero and one of 1e-5 rad, where the inverse right Jacobian
     takes its series); and their own derivatives, which the implicit integrators'
     Jacobians are made of."""
@@ -326,9 +326,6 @@ def test_written_out_strain_derivative_is_the_strain_maps_own():
 
     by_ad = lambda xx, ph: rod.strains(xx, q, ph, p)  # noqa: E731
     g = rod.strain_map(x, q, p)
-    sig, kap = by_ad(x, jnp.zeros((7, 3)))
-    np.testing.assert_allclose(g.sigma, sig, atol=1e-14)
-    np.testing.assert_allclose(g.kappa, kap, atol=1e-10 * float(jnp.abs(kap).max()))
     _, tangent = jax.jvp(by_ad, (x, jnp.zeros((7, 3))), (dx, dphi))
     for got, want in zip(rod.strain_tangent(g, dx, dphi, p), tangent):
         np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12 * float(jnp.abs(want).max()))

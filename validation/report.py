@@ -249,8 +249,9 @@ def markdown(cases: list[dict], quick: bool) -> str:
             elif not c["targeted"]:
                 verdict = "trend only"
             else:
-                verdict = "within target" if abs(d) <= TARGET else "OUTSIDE target"
-                if abs(d) > TARGET:
+                within = abs(d) <= TARGET
+                verdict = "within target" if within else "OUTSIDE target"
+                if not within:
                     outside.append(r)
                 dsv = r.get("rod_section_viscosity_vs_fem3d", math.nan)
                 if math.isfinite(dsv):
