@@ -18,6 +18,10 @@ PI step-size controller. Kvaerno3 (ESDIRK 3(2), L-stable) with Newton iterations
 `BlockTridiagonal` (a lineax solver) is faster at the real density; Kvaerno5 and
 implicit Euler are there to check the defaults against. Step control, dense output and
 event handling stay diffrax's for all of them.
+
+Our two solvers leave a symmetry's direction out of the step error when given one
+(`error_off_symmetry`): for the rod, the spin phase (`rodmodel.rod.spin_generator`),
+whose error no output depends on and which set the real-density steps in rolling.
 """
 
 from __future__ import annotations
@@ -159,6 +163,24 @@ ROS34PW2 = _transformed_tableau(
     b_hat=[0.37810903145819369, -0.096042292212423178, 0.5, 0.2179332607542295])
 
 
+def error_off_symmetry(y_error, generator, y0, y1, rtol: float, atol: float):
+    """The step error y_error (n_blocks, width) less its component along ``generator``
+    (a tangent of a continuous symmetry of the equations at y1), in the step-size
+    controller's own weighted norm (diffrax's: rms of e / (atol + rtol max(|y0|, |y1|))):
+    the error's distance to the symmetry's orbit, min over delta of |e - delta g|.
+
+    Why: an error along a symmetry moves the state along the orbit alone, which no
+    output depends on. The rod's spin phase is one (`rodmodel.rod.spin_generator`):
+    rolling at 5.8 mm/s (20 rad/s) its quaternions' phase error was all but the whole
+    error estimate (0.42 of the tolerance in a 10 ms step, 9e-5 without it; every other
+    column below 0.005) and so set the steps."""
+    weight = 1.0 / (atol + rtol * jnp.maximum(jnp.abs(y0), jnp.abs(y1)))**2
+    gg = jnp.sum(weight * generator**2)
+    delta = jnp.where(gg > 0, jnp.sum(weight * y_error * generator) / jnp.where(gg > 0, gg, 1.0),
+                      0.0)
+    return y_error - delta * generator
+
+
 class _BlockSolver(diffrax.AbstractAdaptiveSolver):
     """What the rod's two solvers of our own share: third order, states (n_blocks,
     width) with a block-tridiagonal Jacobian, no state between steps, cubic Hermite
@@ -189,6 +211,10 @@ class RosenbrockW(_BlockSolver):
     Jacobian and one factorisation and does 4 linear solves. It has no Newton iteration
     to absorb nonlinearity, though: on the real-density rod (stiffness ratio ~1e7 per
     step) its steps shrink ~10x (measurements in `make_solver`)."""
+
+    rtol: float = eqx.field(static=True, default=1e-4)
+    atol: float = eqx.field(static=True, default=1e-4)
+    symmetry: Any = eqx.field(static=True, default=None)
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         tab = ROS34PW2
@@ -225,6 +251,9 @@ class RosenbrockW(_BlockSolver):
         # IV.8): the embedded difference overstates the error of the stiff, strongly
         # damped components (stretch, shear, contact) that the step itself damps
         y_error = block_lu_solve(lu, y_error) / (h * tab["gamma"])
+        if self.symmetry is not None:
+            y_error = error_off_symmetry(y_error, self.symmetry(y1, args), y0, y1,
+                                         self.rtol, self.atol)
         ok = jnp.all(jnp.isfinite(y1)) & jnp.all(jnp.isfinite(f1))
         # a non-finite stage rejects the step (the controller then shrinks it)
         y_error = jnp.where(ok, y_error, jnp.inf)
@@ -304,6 +333,7 @@ class KinematicESDIRK(_BlockSolver):
     atol: float = eqx.field(static=True)
     kappa: float = eqx.field(static=True, default=0.1)
     max_iterations: int = eqx.field(static=True, default=10)
+    symmetry: Any = eqx.field(static=True, default=None)
 
     def _kinematic_jacobian(self, z):
         """J_P per block row, (n_blocks, |P|, width): the kinematic rates are row-local,
@@ -383,6 +413,9 @@ class KinematicESDIRK(_BlockSolver):
         k, ok = jax.lax.fori_loop(1, stages, stage, (k, True))
         y1 = y0 + h * jnp.tensordot(jnp.asarray(tab["b"]), k, 1)
         y_error = h * jnp.tensordot(jnp.asarray(tab["b_error"]), k, 1)
+        if self.symmetry is not None:
+            y_error = error_off_symmetry(y_error, self.symmetry(y1, args), y0, y1,
+                                         self.rtol, self.atol)
         ok = ok & jnp.all(jnp.isfinite(y1))
         y_error = jnp.where(ok, y_error, jnp.inf)
         # stiffly accurate: the last stage is y1, its rate f(y1)
@@ -391,19 +424,20 @@ class KinematicESDIRK(_BlockSolver):
 
 
 def make_solver(name: str, n_blocks: int, width: int, newton: str = "newton",
-                kinematics=None, rtol: float = 1e-4, atol: float = 1e-4):
+                kinematics=None, rtol: float = 1e-4, atol: float = 1e-4, symmetry=None):
     """The diffrax solver for `name`: 'ros34pw2' (linearly implicit), 'kvaerno3_reduced'
     (`KinematicESDIRK`; ``kinematics`` = (kinematic columns, their row-local rates),
     Newton to rtol, atol), or an ESDIRK of diffrax ('kvaerno3', 'kvaerno5',
     'implicit_euler') whose stages are solved by `newton` ('chord', 'newton',
     'verychord') with the block-tridiagonal linear solve."""
     if name == "ros34pw2":  # no root finder
-        return RosenbrockW(n_blocks, width)
+        return RosenbrockW(n_blocks, width, rtol, atol, symmetry)
     if name == "kvaerno3_reduced":
         if kinematics is None:
             raise ValueError("kvaerno3_reduced needs the state's kinematic columns")
         columns, rates = kinematics
-        return KinematicESDIRK(n_blocks, width, tuple(columns), rates, rtol, atol)
+        return KinematicESDIRK(n_blocks, width, tuple(columns), rates, rtol, atol,
+                               symmetry=symmetry)
     linsolve = BlockTridiagonal(n_blocks, width)
     # ROS34PW2 is the default. Measured (light-angle, 1 s from rest, median of 3, idle
     # 2-core machine, `python -m validation.bench_rod`): mass-scaled density 1.1e6, 30
@@ -509,7 +543,8 @@ class SnapToOutputs(diffrax.AbstractAdaptiveStepSizeController):
 @functools.lru_cache(maxsize=32)
 def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: float,
                atol: float, n_jumps: int, n_out: int, max_steps: int = 100_000,
-               newton: str = "newton", land_on_outputs: bool = True, kinematics=None):
+               newton: str = "newton", land_on_outputs: bool = True, kinematics=None,
+               symmetry=None):
     """A jitted function integrating from t0 over n_out output intervals of length dt_out
     (all scaled time). Returns (ys (n_out, ...), ok flag, steps, rejected steps).
     Cached on the structure, so runs of scenes with the same structure compile once;
@@ -518,7 +553,8 @@ def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: f
     the steps' own states (exact velocities for the power budget) rather than the
     solver's interpolant; without it the steps are free (light-angle: 1,550 instead of
     2,076 steps, the same velocity to 6 digits), which batched maps use."""
-    solver = make_solver(integrator, n_blocks, width, newton, kinematics, rtol, atol)
+    solver = make_solver(integrator, n_blocks, width, newton, kinematics, rtol, atol,
+                         symmetry)
     term = diffrax.ODETerm(vector_field)
 
     @jax.jit

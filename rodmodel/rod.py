@@ -441,6 +441,31 @@ def kinematic_rates(y_s):
     return jnp.concatenate([y_s[:, V], jnp.concatenate([dq, jnp.zeros((1, 4))])], axis=-1)
 
 
+def spin_generator(y_s, p: RodParams):
+    """The tangent (N+1, W), scaled units, at the scaled state y_s of the rod model's
+    symmetry of the spin phase: every section turned by the same angle delta about its
+    own axis, q -> q (x) (cos delta/2, 0, 0, sin delta/2), and the body-frame vectors
+    with it, w -> Rz(-delta) w (and the lagged eigen-curvature). Linear in y_s.
+
+    Why it is a symmetry: the sections are disks of an isotropic material, and the
+    stimulus, the contact and the loads are all functions of the current configuration,
+    so the strains (relative rotations, conjugated by Rz(delta)) and the stresses turn
+    together and every lab-frame rate is unchanged (tests/test_rod_physics.py checks
+    Df(y) g(y) = g(f(y))). So an error along it moves the spin phase alone, which no
+    output depends on; `rodmodel.integrate` leaves it out of the step error. Physics
+    that broke it (a section that is not a disk, a pattern fixed in the material) would
+    have to drop it."""
+    N = p.n
+    g = jnp.zeros_like(y_s)
+    e3 = jnp.array([0.0, 0.0, 0.0, 0.5])
+    g = g.at[:N, Q].set(rot.multiply(y_s[:N, Q], jnp.broadcast_to(e3, (N, 4))))
+    turn = lambda a: jnp.stack([a[:, 1], -a[:, 0], jnp.zeros_like(a[:, 0])], axis=-1)  # noqa: E731
+    g = g.at[:N, W].set(turn(y_s[:N, W]))
+    if p.has_lag:
+        g = g.at[:N, LAG].set(turn(y_s[:N, LAG]))
+    return g
+
+
 def vector_field(t_s, y_s, p: RodParams):
     """d(state)/dt in scaled units (diffrax signature f(t, y, args))."""
     t = t_s * p.t_scale

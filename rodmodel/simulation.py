@@ -187,7 +187,8 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
     chunk = _batched_chunk(make_chunk(rod.vector_field, m.integrator, p0.n + 1, p0.width,
                                       m.rtol, m.atol, n_jumps, n_out, newton=m.newton,
                                       land_on_outputs=land,
-                                      kinematics=(rod.KINEMATIC_COLUMNS, rod.kinematic_rates)))
+                                      kinematics=(rod.KINEMATIC_COLUMNS, rod.kinematic_rates),
+                                      symmetry=rod.spin_generator))
     scales = np.stack([np.asarray(rod.to_si(jnp.ones((1, p.width)), p))[0] for p in params])
     e_ref = np.array([energy_scale(s) for s in scenes])
 

@@ -8,7 +8,7 @@ import pytest
 
 from rodmodel import rod
 from rodmodel.integrate import (KVAERNO3, ROS34PW2, KinematicESDIRK, RosenbrockW,
-                                tridiagonal_blocks, tridiagonal_seeds)
+                                error_off_symmetry, tridiagonal_blocks, tridiagonal_seeds)
 from rodmodel.scene import builtin_scene, with_updates
 
 jax.config.update("jax_enable_x64", True)
@@ -80,6 +80,72 @@ def test_kinematic_esdirk_is_third_order_on_a_nonlinear_nonautonomous_problem():
                                           - _falling_pair_exact(t1, np.asarray(y0))))))
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all(orders[1:] > 2.8), (errors, orders)
+
+
+def test_error_off_symmetry_is_the_errors_distance_to_the_orbit():
+    """In the controller's weighted norm: what is left is orthogonal to the generator,
+    an error along the generator is removed whole, one orthogonal to it is kept, and a
+    zero generator changes nothing."""
+    key = jax.random.split(jax.random.PRNGKey(5), 4)
+    y0, y1, e, g = (jax.random.normal(k, (6, 5)) for k in key)
+    rtol, atol = 1e-3, 1e-4
+    weight = 1.0 / (atol + rtol * jnp.maximum(jnp.abs(y0), jnp.abs(y1)))**2
+    off = error_off_symmetry(e, g, y0, y1, rtol, atol)
+    assert abs(float(jnp.sum(weight * off * g))) < 1e-10 * float(jnp.sum(weight * e * e))
+    np.testing.assert_allclose(error_off_symmetry(e + 3.7 * g, g, y0, y1, rtol, atol), off,
+                               atol=1e-10)
+    np.testing.assert_allclose(error_off_symmetry(off, g, y0, y1, rtol, atol), off, atol=1e-10)
+    norm = lambda a: float(jnp.sum(weight * a * a))  # noqa: E731
+    assert norm(off) < norm(e)
+    np.testing.assert_array_equal(error_off_symmetry(e, 0 * g, y0, y1, rtol, atol), e)
+
+
+def _spinning_rotor(t, y, args):
+    """Rows [a, b, w]: the unit vector (a, b) turns at the rate w, which relaxes to 20,
+    a' = -w b + (1 - r^2) a, b' = w a + (1 - r^2) b, w' = 20 - w: the quaternion and
+    spin rate of a rod's section in small (|(a, b)| restored to 1 as the rod's
+    quaternions are). Turning every (a, b) by the same angle is a symmetry."""
+    a, b, w = y[:, 0], y[:, 1], y[:, 2]
+    restore = 1.0 - a**2 - b**2
+    return jnp.stack([-w * b + restore * a, w * a + restore * b, 20.0 - w], axis=1)
+
+
+def _rotor_phase(y, args):
+    return jnp.stack([-y[:, 1], y[:, 0], jnp.zeros_like(y[:, 2])], axis=1)
+
+
+@pytest.mark.parametrize("solver_of", [
+    lambda sym: RosenbrockW(3, 3, 1e-5, 1e-5, sym),
+    lambda sym: KinematicESDIRK(3, 3, (0, 1), lambda y: _spinning_rotor(0, y, None)[:, :2],
+                                1e-5, 1e-5, symmetry=sym)], ids=["ros34pw2", "kvaerno3_reduced"])
+def test_a_symmetry_left_out_of_the_error_keeps_the_rest_to_tolerance(solver_of):
+    """On a spinning rotor whose phase error would set the steps: with the phase left
+    out of the step error the steps are fewer, the rate w (closed form) stays as
+    accurate as the tolerance asks, and the phase is what got less accurate."""
+    y0 = jnp.array([[1.0, 0.0, 5.0], [0.0, 1.0, 5.0], [0.6, 0.8, 5.0]])
+    t1 = 2.0
+    exact_w = 20.0 - 15.0 * np.exp(-t1)
+    exact_phase = 20.0 * t1 - 15.0 * (1.0 - np.exp(-t1))
+    results = []
+    for sym in (None, _rotor_phase):
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(_spinning_rotor), solver_of(sym), 0.0, t1, 1e-3, y0,
+            stepsize_controller=diffrax.PIDController(rtol=1e-5, atol=1e-5, pcoeff=0.3,
+                                                      icoeff=0.4),
+            max_steps=100_000)
+        y = np.asarray(sol.ys[-1])
+        phase = np.angle((y[:, 0] + 1j * y[:, 1]) / (y0[:, 0] + 1j * y0[:, 1]))
+        results.append({
+            "steps": int(sol.stats["num_steps"]),
+            "radius": np.abs(np.hypot(y[:, 0], y[:, 1]) - 1.0).max(),
+            "w": np.abs(y[:, 2] - exact_w).max() / exact_w,
+            "phase": np.abs(np.angle(np.exp(1j * (phase - exact_phase)))).max()})
+    full, off = results
+    assert off["steps"] < 0.7 * full["steps"], results
+    assert off["w"] < 1e-5, results
+    # |(a, b)| is, as for the rod's quaternions, a gauge held by the restoring term alone
+    assert off["radius"] < 1e-2, results
+    assert off["phase"] > 3 * full["phase"], results
 
 
 def test_kvaerno3_tableau_meets_its_order_conditions():
@@ -178,7 +244,11 @@ def test_block_tridiagonal_jacobian_is_the_rod_jacobian():
 @pytest.mark.parametrize("density", ["1.1e6 kg/m^3", "1.1e3 kg/m^3"])
 def test_rosenbrock_and_esdirk_agree_on_a_rolling_rod(density):
     """Two different methods, same tolerance: the same rolling (mass-scaled and real
-    density, light on, contact and friction active)."""
+    density, light on, contact and friction active). Our two leave the spin phase out
+    of the step error (`rodmodel.integrate.error_off_symmetry`), diffrax's Kvaerno3
+    keeps it, so this holds that to account too (with free steps, 50 ms outputs, the
+    path at the default tolerance is that at 1e-7 to 3.3e-5 of the distance rolled over
+    0.6 s: README)."""
     from rodmodel.simulation import simulate
 
     base = with_updates(builtin_scene("light-angle"), {

@@ -300,6 +300,77 @@ def test_vector_field_is_objective():
     np.testing.assert_allclose(fr[:8, 10:13], f[:8, 10:13], rtol=1e-7, atol=1e-9 * np.abs(f[:8, 10:13]).max())
 
 
+def _turn_sections(y, delta, p):
+    """The SI state y with every section turned by delta (scalar, or one angle per
+    element) about its own axis: q -> q (x) (cos delta/2, 0, 0, sin delta/2), and the
+    body-frame vectors (w, the lagged eigen-curvature) by Rz(-delta)."""
+    N = p.n
+    delta = jnp.broadcast_to(jnp.asarray(delta, dtype=float), (N,))
+    r = jnp.stack([jnp.cos(delta / 2), 0 * delta, 0 * delta, jnp.sin(delta / 2)], -1)
+    c, s = jnp.cos(delta), jnp.sin(delta)
+
+    def body(a):  # Rz(-delta) a on the first two components
+        return a.at[:, 0].set(c * a[:, 0] + s * a[:, 1]).at[:, 1].set(-s * a[:, 0] + c * a[:, 1])
+
+    y = y.at[:N, rod.Q].set(rot.multiply(y[:N, rod.Q], r)).at[:N, rod.W].set(body(y[:N, rod.W]))
+    if p.has_lag:
+        y = y.at[:N, rod.LAG].set(body(y[:N, rod.LAG]))
+    return y
+
+
+@pytest.mark.parametrize("name, updates", [
+    ("light-angle", {}),
+    ("light-angle", {"rod_model.section_law": "finite", "rod_model.elastic_lag": "5 ms",
+                     "rod_model.bending_viscosity": 1.2}),
+    ("heat-push", {"rod.response_time": "0.02 s", "rod.density": "1.1e3 kg/m^3"}),
+])
+def test_spin_phase_is_a_symmetry_of_the_rod_equations(name, updates):
+    """Every section turned by the same angle about its own axis (with its body-frame
+    vectors) leaves every lab-frame rate unchanged and turns the body-frame ones with
+    it: the symmetry whose error the integrators leave out of the step error
+    (`rod.spin_generator`), on a bent, spinning, contacting, lit state. Turning the
+    sections by different angles (a twist) does change the axial couples, so the check
+    has teeth; and `rod.spin_generator` is the symmetry's own tangent, Df(y) g(y) = g(f(y))."""
+    scene = with_updates(builtin_scene(name), {"rod_model.n_elements": 8, **updates})
+    p = rod.make_params(scene)
+    y0 = rod.to_si(rod.initial_state(scene, p), p)
+    key1, key2 = jax.random.split(jax.random.PRNGKey(3))
+    R = scene.rod.radius
+    # bent out of line and into the ground by up to a few microns, spinning
+    y = y0.at[:, 0:3].add(3e-6 * jax.random.normal(key1, (9, 3)))
+    y = y.at[:, 2].add(-2e-3 * R * jnp.cos(jnp.linspace(0, 3, 9)))
+    y = y.at[:8, rod.W].add(jax.random.normal(key2, (8, 3)) * jnp.array([2.0, 2.0, 20.0]))
+    if p.has_lag:
+        y = y.at[:8, rod.LAG].add(jnp.array([30.0, -50.0, -0.05]))
+    t = 0.3 / float(p.t_scale)  # the light on
+    vf = jax.jit(lambda yy: rod.to_si(rod.vector_field(t, rod.to_scaled(yy, p), p), p))
+    f = vf(y)
+    assert np.abs(np.asarray(f[:, rod.V])).max() > 0
+    for delta in (0.7, -2.9):
+        turned = vf(_turn_sections(y, delta, p))
+        # the rates of the turned state are the turned rates (lab parts: unchanged)
+        expect = _turn_sections(f, delta, p)
+        for cols in (rod.X, rod.V, rod.Q, rod.W) + ((rod.LAG,) if p.has_lag else ()):
+            scale = np.abs(np.asarray(f[:, cols])).max()
+            np.testing.assert_allclose(turned[:, cols], expect[:, cols], rtol=0,
+                                       atol=1e-9 * scale)
+    # a twist: the axial couples (the third body component, which a turn about the
+    # axis leaves alone) change
+    twisted = vf(_turn_sections(y, jnp.array([0.0, 0.3, -0.2, 0.5, 0.1, -0.4, 0.2, 0.6]), p))
+    spin_rate = lambda rates: np.asarray(rates[:8, rod.W][:, 2])  # noqa: E731
+    assert np.abs(spin_rate(twisted) - spin_rate(f)).max() > 0.1 * np.abs(spin_rate(f)).max()
+    # the generator is the tangent of the turn, and it commutes with the flow
+    ys = rod.to_scaled(y, p)
+    eps = 1e-6
+    g_fd = rod.to_scaled(_turn_sections(y, eps, p) - _turn_sections(y, -eps, p), p) / (2 * eps)
+    g = rod.spin_generator(ys, p)
+    np.testing.assert_allclose(g, g_fd, rtol=0, atol=1e-8 * np.abs(np.asarray(g)).max())
+    f_s = lambda yy: rod.vector_field(t, yy, p)  # noqa: E731
+    lhs = jax.jit(lambda yy: jax.jvp(f_s, (yy,), (rod.spin_generator(yy, p),))[1])(ys)
+    rhs = rod.spin_generator(jax.jit(f_s)(ys), p)
+    np.testing.assert_allclose(lhs, rhs, rtol=0, atol=1e-9 * np.abs(np.asarray(lhs)).max())
+
+
 def test_written_out_strain_derivative_is_the_strain_maps_own():
     """`strain_tangent` and `strain_cotangent` (the internal loads' derivative of the
     strains, written out) against JAX's JVP and VJP of `strains`, the strains as a

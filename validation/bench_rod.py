@@ -3,12 +3,18 @@
     python -m validation.bench_rod [--repeats 3] [--duration 0.5] [--elements 20 50]
         [--integrators ros34pw2 kvaerno3 kvaerno3_reduced] [--newton newton chord]
     python -m validation.bench_rod --steady [--repeats 3] [--elements 20 32]
+    python -m validation.bench_rod --from-rolling 1 --duration "2 s" [--output-interval "0.05 s"]
 
 Runs the light-angle scene (60 deg) at the paper's mass-scaled density (1.1e6 kg/m^3)
 and at the real density (1.1e3 kg/m^3). Each case compiles once (reported), then is run
 `repeats` times; the median wall time is reported. Timings are of this machine only.
 --steady times `rodmodel.steady.solve_steady` instead (from rest, stability included)
 and gives its velocity's error against REFERENCE_MM_S.
+--from-rolling T starts each run from the rod model's own state at T s of a run from
+rest, with the light held on, so that the throughput is that of the rolling alone: from
+rest, the light coming on and the rod's fall onto its side take most of the steps of
+the first second at the real density (175 of 246 in its first 60 ms, 50 elements,
+50 ms outputs).
 """
 
 from __future__ import annotations
@@ -36,8 +42,15 @@ def timed(fn, repeats: int):
     return first, last, first_wall - wall, wall
 
 
-def bench(scene, repeats: int) -> dict:
-    first, r, compile_s, wall = timed(lambda: simulate(scene), repeats)
+def rolling_start(scene, settle_s: float):
+    """(scene, state): the rod model's state after ``settle_s`` seconds of `scene` from
+    rest, and `scene` with its light held on from t = 0, to run on from that state."""
+    r = simulate(with_updates(scene, {"run.duration": f"{settle_s} s"}))
+    return with_updates(scene, {"light.schedule": [["0 s", 1.0]]}), r.states()[-1]
+
+
+def bench(scene, repeats: int, initial=None) -> dict:
+    first, r, compile_s, wall = timed(lambda: simulate(scene, initial=initial), repeats)
     sim = float(r.t[-1] - r.t[0])
     return {"compile_s": compile_s, "wall_s": wall, "simulated_s": sim,
             "throughput": sim / wall, "steps": r.steps, "rejected": r.rejected_steps,
@@ -87,13 +100,20 @@ def main(argv=None) -> None:
                     help="root finders of diffrax's ESDIRK stages (chord, newton, verychord)")
     ap.add_argument("--steady", action="store_true",
                     help="time the steady-rolling solve (rodmodel.steady) instead of runs")
+    ap.add_argument("--output-interval", default=None, metavar="DT",
+                    help="the runs' output interval (default: the scene's, 0.01 s); a "
+                         "single run's steps land on the outputs, so they are at most DT")
+    ap.add_argument("--from-rolling", type=float, default=None, metavar="T",
+                    help="start from the rod model's own state at T s of a run from rest "
+                         "(light held on): the throughput of the rolling alone")
     args = ap.parse_args(argv)
     if args.steady:
         return main_steady(args)
     base = builtin_scene("light-angle")
-    print("| elements | density kg/m^3 | integrator | root finder | compile s | "
+    start = "rest" if args.from_rolling is None else f"rolling at {args.from_rolling:g} s"
+    print("| elements | density kg/m^3 | integrator | root finder | start | compile s | "
           "wall s (median) | sim s / wall s | steps (rejected) | steady v mm/s |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for n in args.elements:
         for rho in ("1.1e6 kg/m^3", "1.1e3 kg/m^3"):
             # ros34pw2 has no root finder and kvaerno3_reduced its own: one row each
@@ -104,10 +124,16 @@ def main(argv=None) -> None:
                                         "rod_model.integrator": integ,
                                         "rod_model.newton": newton,
                                         "run.duration": args.duration,
-                                        "run.stop_when_steady": False})
-                b = bench(s, args.repeats)
+                                        "run.stop_when_steady": False,
+                                        **({"run.output_interval": args.output_interval}
+                                           if args.output_interval else {})})
+                initial = None
+                if args.from_rolling is not None:
+                    s, initial = rolling_start(s, args.from_rolling)
+                b = bench(s, args.repeats, initial)
                 finder = OWN_ROOT_FINDER.get(integ, newton)
-                print(f"| {n} | {rho.split()[0]} | {integ} | {finder} | {b['compile_s']:.1f} | "
+                print(f"| {n} | {rho.split()[0]} | {integ} | {finder} | {start} | "
+                      f"{b['compile_s']:.1f} | "
                       f"{b['wall_s']:.2f} | {b['throughput']:.3f} | {b['steps']} "
                       f"({b['rejected']}) | {b['steady_velocity_mm_s']:.3f} |", flush=True)
 
