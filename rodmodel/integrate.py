@@ -201,6 +201,15 @@ class _BlockSolver(diffrax.AbstractAdaptiveSolver):
     def func(self, terms, t0, y0, args):
         return terms.vf(t0, y0, args)
 
+    def _error_off_symmetry(self, y_error, y0, y1, args):
+        """The step error without its part along the subclass's ``symmetry`` (a
+        function (y, args) -> the symmetry's tangent at y; None: the error as it is),
+        weighted by its ``rtol``, ``atol`` (`error_off_symmetry`)."""
+        if self.symmetry is None:
+            return y_error
+        return error_off_symmetry(y_error, self.symmetry(y1, args), y0, y1, self.rtol,
+                                  self.atol)
+
 
 class RosenbrockW(_BlockSolver):
     """Linearly implicit Rosenbrock–W method ROS34PW2 for states (n_blocks, width) with
@@ -251,9 +260,7 @@ class RosenbrockW(_BlockSolver):
         # IV.8): the embedded difference overstates the error of the stiff, strongly
         # damped components (stretch, shear, contact) that the step itself damps
         y_error = block_lu_solve(lu, y_error) / (h * tab["gamma"])
-        if self.symmetry is not None:
-            y_error = error_off_symmetry(y_error, self.symmetry(y1, args), y0, y1,
-                                         self.rtol, self.atol)
+        y_error = self._error_off_symmetry(y_error, y0, y1, args)
         ok = jnp.all(jnp.isfinite(y1)) & jnp.all(jnp.isfinite(f1))
         # a non-finite stage rejects the step (the controller then shrinks it)
         y_error = jnp.where(ok, y_error, jnp.inf)
@@ -413,9 +420,7 @@ class KinematicESDIRK(_BlockSolver):
         k, ok = jax.lax.fori_loop(1, stages, stage, (k, True))
         y1 = y0 + h * jnp.tensordot(jnp.asarray(tab["b"]), k, 1)
         y_error = h * jnp.tensordot(jnp.asarray(tab["b_error"]), k, 1)
-        if self.symmetry is not None:
-            y_error = error_off_symmetry(y_error, self.symmetry(y1, args), y0, y1,
-                                         self.rtol, self.atol)
+        y_error = self._error_off_symmetry(y_error, y0, y1, args)
         ok = ok & jnp.all(jnp.isfinite(y1))
         y_error = jnp.where(ok, y_error, jnp.inf)
         # stiffly accurate: the last stage is y1, its rate f(y1)

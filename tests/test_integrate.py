@@ -97,6 +97,9 @@ def test_error_off_symmetry_is_the_errors_distance_to_the_orbit():
     np.testing.assert_allclose(error_off_symmetry(off, g, y0, y1, rtol, atol), off, atol=1e-10)
     norm = lambda a: float(jnp.sum(weight * a * a))  # noqa: E731
     assert norm(off) < norm(e)
+    # the least of the weighted norm over the orbit's direction, by a scan of its own
+    scan = [norm(e - d * g) for d in np.linspace(-5.0, 5.0, 2001)]
+    assert norm(off) <= min(scan) * (1 + 1e-12)
     np.testing.assert_array_equal(error_off_symmetry(e, 0 * g, y0, y1, rtol, atol), e)
 
 
