@@ -84,6 +84,11 @@ class Fem3dResult:
         return dict(t=self.t, x=self.x, spin=self.spin_rate, kinetic=self.kinetic,
                     **{f"power_{k}": v for k, v in self.power_records.items()})
 
+    @property
+    def budget_t(self) -> np.ndarray:
+        """(n,) s: the times of `power`, the records (as RodResult.budget_t)."""
+        return self.t
+
     def power(self) -> dict:
         """The power budget of every recorded state (W), (n,) arrays with the
         rod model's keys (:meth:`fem3d.dynamics.DynamicModel.power_budget`):

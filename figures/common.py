@@ -190,7 +190,7 @@ def snapshots(name: str, scene_name: str, out: Path, quick: bool = False,
     from rodmodel.simulation import simulate
 
     s = scene(scene_name, quick)
-    runs = [("rod model", simulate(s), "-", 2.0)]
+    runs = [("rod model", simulate(s, budget=False), "-", 2.0)]
     if fem3d is not None:
         from fem3d.simulate import simulate as simulate_fem
 

@@ -13,11 +13,11 @@ from . import jitcache as _jitcache  # noqa: E402
 _jitcache.fast_compile()
 
 
-def simulate(scene, progress=False):
+def simulate(scene, progress=False, initial=None, budget=True):
     """Run `scene` (a Scene) with the rod model; see rodmodel.simulation.simulate."""
     from .simulation import simulate as _simulate
 
-    return _simulate(scene, progress=progress)
+    return _simulate(scene, progress=progress, initial=initial, budget=budget)
 
 
 from .scene import Scene, SceneError, builtin_scene, catalogue, load_scene  # noqa: E402

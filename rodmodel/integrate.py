@@ -307,8 +307,19 @@ class KinematicESDIRK(_BlockSolver):
     an iteration (diffrax's Kvaerno3 rebuilds the full Jacobian at every iteration).
 
     A stage converges when its update is below ``kappa`` of the step tolerances (rms,
-    scaled by atol + rtol |z|); a stage that diverges or takes more than ``max_iterations``
-    rejects the step (its error is inf, so the controller shrinks it).
+    scaled by atol + rtol |z|). Newton starts from the tableau's extrapolation of the
+    stage rates; a stage that diverges from it or takes more than ``max_iterations`` is
+    solved again from the last stage's solution (y0 for the first stage), and only if
+    that fails too is the step rejected (its error is inf, so the controller cuts it
+    to a fifth). Why: the explicit extrapolation is good through the fall and impacts
+    of the start, but over the 30-50 ms steps of rolling at the real density its
+    stiff components are off by 1e7 tolerances and Newton diverges, where from the
+    last stage's solution (720 tolerances off) it converges in 6 iterations; such
+    failures, then five short steps to grow back, took a quarter of the steps. Both
+    measured 2026-12-24 on light-angle, 50 elements, real density, 5 s from rest:
+    426 steps (57 rejected) with the extrapolation alone, 304 (30) with the second
+    guess, 307 (30) starting from whichever of the two has the smaller residual;
+    mass-scaled, 178 (11) in all three.
 
     Tried and not kept (light-angle, 50 elements, real density, 1 s from rest: 311
     steps, 190 of them in the first 0.1 s while the light comes on; 2-core machine):
@@ -328,6 +339,9 @@ class KinematicESDIRK(_BlockSolver):
       step: a residual, one product and a block solve), 2026-12-24: 623 steps (104
       rejected) instead of 311 (32), the stages failing to converge: the matrix of the
       stage's first iterate is already too far off at its second;
+    - Newton damped by backtracking on the stage residual (Armijo), 2026-12-24: 290
+      steps against 302 over 1 s, 1.4-1.8x slower; through the fall the stages do not
+      cycle, they converge slowly from a far extrapolation (see the second guess);
     - the previous step's last stage rate in the predictor instead of f(y0) (4.54
       against 4.73 s): within the benchmark's spread. (The contact's penetration
       moments differentiated as integrals, tried then beside a 3D run and read as
@@ -377,26 +391,36 @@ class KinematicESDIRK(_BlockSolver):
         dz_D = block_lu_solve(lu, -F[:, D] + hg * products[-1])
         return tangent(dz_D, rhs_P + hg * jnp.einsum("nij,nj->ni", A_inv_JPD, dz_D))
 
-    def _newton(self, f, Z, z, hg):
-        """Solve z = Z + hg f(z) from the guess z; returns (z, converged, iterations)."""
+    def _newton(self, f, Z, guesses, hg):
+        """Solve z = Z + hg f(z) from the first of two guesses (2, n_blocks, width), and
+        from the second if Newton does not converge from the first; returns (z,
+        converged)."""
+        first, second = guesses
 
         def iteration(carry):
-            z, _, prev, it, _ = carry
+            z, _, prev, it, diverged, attempt = carry
+            # the first attempt failed: start again from the second guess
+            restart = (attempt == 0) & ((it >= self.max_iterations) | diverged)
+            z = jnp.where(restart, second, z)
+            prev = jnp.where(restart, jnp.inf, prev)
+            it = jnp.where(restart, 0, it)
+            attempt = jnp.where(restart, 1, attempt)
             dz = self.newton_update(f, Z, z, hg)
             z = z + dz
             size = jnp.sqrt(jnp.mean((dz / (self.atol + self.rtol * jnp.abs(z)))**2))
             size = jnp.where(jnp.isfinite(size), size, jnp.inf)
             # Newton contracts; an update that grows will not converge
             diverged = (it > 0) & (size > 2.0 * prev)
-            return z, size, size, it + 1, diverged
+            return z, size, size, it + 1, diverged, attempt
 
         def unfinished(carry):
-            _, size, _, it, diverged = carry
-            return (size > self.kappa) & (it < self.max_iterations) & ~diverged
+            _, size, _, it, diverged, attempt = carry
+            failed = (attempt == 1) & ((it >= self.max_iterations) | diverged)
+            return (size > self.kappa) & ~failed
 
-        z, size, _, its, _ = jax.lax.while_loop(
-            unfinished, iteration, (z, jnp.inf, jnp.inf, 0, False))
-        return z, size <= self.kappa, its
+        z, size, *_ = jax.lax.while_loop(
+            unfinished, iteration, (first, jnp.inf, jnp.inf, 0, False, 0))
+        return z, size <= self.kappa
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         tab = KVAERNO3
@@ -408,16 +432,19 @@ class KinematicESDIRK(_BlockSolver):
         k = jnp.zeros((stages,) + y0.shape).at[0].set(f(t0, y0))
 
         def stage(i, carry):
-            k, ok = carry
+            k, ok, z_prev = carry
             Z = y0 + h * jnp.tensordot(a[i], k, 1)
-            guess = Z + hg * jnp.tensordot(pred[i], k, 1)
             ti = t0 + c[i] * h
-            z, converged, _ = self._newton(lambda y: f(ti, y), Z, guess, hg)
+            fi = lambda y: f(ti, y)  # noqa: E731
+            # the tableau's extrapolation of the stage rates, else the last stage's
+            # solution (y0 for the first): see the class doc
+            guesses = jnp.stack([Z + hg * jnp.tensordot(pred[i], k, 1), z_prev])
+            z, converged = self._newton(fi, Z, guesses, hg)
             # the stage's rate from the implicit relation itself (not f(z) again): the
             # stiff components' rates then are consistent with the solved states
-            return k.at[i].set((z - Z) / hg), ok & converged
+            return k.at[i].set((z - Z) / hg), ok & converged, z
 
-        k, ok = jax.lax.fori_loop(1, stages, stage, (k, True))
+        k, ok, _ = jax.lax.fori_loop(1, stages, stage, (k, True, y0))
         y1 = y0 + h * jnp.tensordot(jnp.asarray(tab["b"]), k, 1)
         y_error = h * jnp.tensordot(jnp.asarray(tab["b_error"]), k, 1)
         y_error = self._error_off_symmetry(y_error, y0, y1, args)
@@ -548,16 +575,28 @@ class SnapToOutputs(diffrax.AbstractAdaptiveStepSizeController):
 @functools.lru_cache(maxsize=32)
 def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: float,
                atol: float, n_jumps: int, n_out: int, max_steps: int = 100_000,
-               newton: str = "newton", land_on_outputs: bool = True, kinematics=None,
-               symmetry=None):
+               newton: str = "newton", land_on_outputs: bool = False, kinematics=None,
+               symmetry=None, step_record=None):
     """A jitted function integrating from t0 over n_out output intervals of length dt_out
-    (all scaled time). Returns (ys (n_out, ...), ok flag, steps, rejected steps).
-    Cached on the structure, so runs of scenes with the same structure compile once;
-    the times of stimulus/push discontinuities (n_jumps of them) are an argument.
+    (all scaled time). Returns (ys (n_out, ...), ok flag, steps, rejected steps, step
+    records). Cached on the structure, so runs of scenes with the same structure
+    compile once; the times of stimulus/push discontinuities (n_jumps of them) are an
+    argument.
+
+    The records ys are the solver's cubic Hermite interpolant at the output times; the
+    steps are free of them. ``step_record``: a function (t, y, args) -> (k,) evaluated
+    at t0 and at the end of every accepted step, returned as (t (max_steps + 1,),
+    values (max_steps + 1, k)), padded with inf; None: no step records. Why: a
+    quantity that needs the steps' own states is taken there, not on the interpolant.
+    The power budget is one (the interpolant's velocities are not consistent with its
+    positions to the accuracy that the stretch and shear rates need: beta S dsigma^2
+    of the interpolation noise inflated the viscous power by 12% on light-angle, 393
+    against 350 uW). Before 2026-12-24 the steps landed on the output times for it
+    instead, which capped them at the output interval: rolling at the real density (50
+    elements, 10 ms outputs, 0.1 s chunks), 228 steps per 2 s against 94-115 stepping
+    freely. (Evaluated inside the solver's loop, the budget adds ~7 s to the compile.)
     ``land_on_outputs``: the steps end on the output times, so that the records are
-    the steps' own states (exact velocities for the power budget) rather than the
-    solver's interpolant; without it the steps are free (light-angle: 1,550 instead of
-    2,076 steps, the same velocity to 6 digits), which batched maps use."""
+    the steps' own states (kept as an option)."""
     solver = make_solver(integrator, n_blocks, width, newton, kinematics, rtol, atol,
                          symmetry)
     term = diffrax.ODETerm(vector_field)
@@ -569,11 +608,6 @@ def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: f
         # dtmin (scaled time, i.e. 1e-9 t_ref; real steps are > 1e-4 t_ref): a vector
         # field that turned non-finite makes every step fail, and the controller would
         # otherwise shrink the step ~100,000 times before giving up
-        # steps landing on the output times (step_ts): a record is then a step's own
-        # state, not the solver's interpolant, whose velocities are not consistent
-        # with its positions to the accuracy that the stretch and shear rates need
-        # (beta S dsigma^2 of the interpolation noise inflated the recorded viscous
-        # power by 12% on light-angle: 393 against 350 uW)
         ts = t0 + dt_out * jnp.arange(1, n_out + 1)
         if n_jumps:
             # a push or schedule point on an output time or on the chunk's start (0.15 s
@@ -588,12 +622,18 @@ def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: f
         controller = diffrax.ClipStepSizeController(
             SnapToOutputs(pid, ts) if land_on_outputs else pid,
             step_ts=ts if land_on_outputs else None, jump_ts=jump_ts if n_jumps else None)
+        saveat = diffrax.SaveAt(ts=ts)
+        if step_record is not None:
+            saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(
+                t0=True, steps=True, fn=lambda t, y, args: step_record(t, y, args))])
         sol = diffrax.diffeqsolve(
-            term, solver, t0, ts[-1], dt0, y0, args=params,
-            saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
-            max_steps=max_steps, throw=False)
+            term, solver, t0, ts[-1], dt0, y0, args=params, saveat=saveat,
+            stepsize_controller=controller, max_steps=max_steps, throw=False)
         ok = sol.result == diffrax.RESULTS.successful
-        return sol.ys, ok, sol.stats["num_steps"], sol.stats["num_rejected_steps"]
+        ys, records = sol.ys, None
+        if step_record is not None:
+            ys, records = sol.ys[0], (sol.ts[1], sol.ys[1])
+        return ys, ok, sol.stats["num_steps"], sol.stats["num_rejected_steps"], records
 
     return chunk
 

@@ -74,14 +74,14 @@ def plot_run(result, out: Path) -> None:
     plt.close(fig)
 
     if hasattr(result, "power"):  # the rod model's power budget: why it rolls this fast
-        P = result.power()
+        P, t = result.power(), result.budget_t  # at the steps of a single run
         fig, axp = plt.subplots(figsize=(7, 4))
         uw = 1e6
-        axp.plot(result.t, P["stimulus"] * uw, label="drive: stress power on the eigenstrain")
-        axp.plot(result.t, -P["viscous"] * uw, label="Kelvin-Voigt dissipation (-)")
-        axp.plot(result.t, P["contact"] * uw, label="ground: friction and contact")
+        axp.plot(t, P["stimulus"] * uw, label="drive: stress power on the eigenstrain")
+        axp.plot(t, -P["viscous"] * uw, label="Kelvin-Voigt dissipation (-)")
+        axp.plot(t, P["contact"] * uw, label="ground: friction and contact")
         if np.any(P["push"]):
-            axp.plot(result.t, P["push"] * uw, label="push")
+            axp.plot(t, P["push"] * uw, label="push")
         axp.set_xlabel("time (s)")
         axp.set_ylabel("power (uW)")
         axp.set_title(f"{scene.name}: power budget")

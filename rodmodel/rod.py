@@ -613,3 +613,15 @@ def power_budget(t, y_s, p: RodParams):
         contact = jnp.sum(fc * v) + jnp.sum(cc * w)
     push = jnp.sum(p.node_mass * (v @ push_acceleration(t, p)))
     return dict(stimulus=stimulus, viscous=viscous, contact=contact, push=push)
+
+
+POWER_KEYS = ("stimulus", "viscous", "contact", "push")
+ENERGY_KEYS = ("kinetic", "elastic", "gravitational")
+
+
+def budget_record(t_s, y_s, p: RodParams):
+    """`power_budget` (W) and `energies` (J) of one state as a (7,) vector in the order
+    POWER_KEYS + ENERGY_KEYS, at scaled time t_s (the integrator's step records)."""
+    t = t_s * p.t_scale
+    P = power_budget(t, y_s, p)
+    return jnp.stack([P[k] for k in POWER_KEYS] + list(energies(t, y_s, p)))

@@ -46,11 +46,18 @@ class RodResult:
     steps: int = 0
     rejected_steps: int = 0
     measures: dict = field(default_factory=dict)
+    # the power budget and energies at the end of every accepted step of a single run
+    # (rod.budget_record): "t" (m,) s and rod.POWER_KEYS (W), rod.ENERGY_KEYS (J);
+    # None for a batch's members (maps) and runs with budget=False, whose budget is
+    # taken at the records if asked for
+    budget: dict | None = None
 
     def trajectory_arrays(self) -> dict:
         arrays = dict(t=self.t, x=self.x, v=self.v, q=self.q, omega=self.omega)
         if self.lag is not None:
             arrays["eigenstrain_lag"] = self.lag
+        if self.budget is not None:
+            arrays.update({f"budget_{k}": v for k, v in self.budget.items()})
         return arrays
 
     def states(self) -> np.ndarray:
@@ -61,36 +68,36 @@ class RodResult:
             cols.append(pad(self.lag))
         return np.concatenate(cols, axis=2)
 
-    def power(self) -> dict:
-        """The power budget of every recorded state (rod.power_budget), (n,) arrays, W:
-        stimulus (the drive), viscous (>= 0, lost), contact (friction and impacts) and
-        push; their sum (viscous counted negative) is d(energy)/dt. Exact for a single
-        run (its steps land on the outputs); members of a batch (maps) record the
-        solver's interpolant, on which the viscous power reads high (light-angle: +12%)."""
-        import jax
-        import jax.numpy as jnp
+    @property
+    def budget_t(self) -> np.ndarray:
+        """(m,) s: the times of `power` and `energy`: the ends of the steps of a single
+        run, the records of a batch's member."""
+        return self.budget["t"] if self.budget is not None else self.t
 
+    def power(self) -> dict:
+        """The power budget (rod.power_budget) at `budget_t`, (m,) arrays, W: stimulus
+        (the drive), viscous (>= 0, lost), contact (friction and impacts) and push;
+        their sum (viscous counted negative) is d(energy)/dt. Exact for a single run,
+        taken at the steps' own states; members of a batch (maps) take it at the
+        records, the solver's interpolant, on which the viscous power reads high
+        (light-angle: +12%)."""
         from . import rod
 
-        if self.__dict__.get("_power") is None or len(self._power["push"]) != len(self.t):
-            p = rod.make_params(self.scene)
-            budget = jax.jit(jax.vmap(lambda t, y: rod.power_budget(t, rod.to_scaled(y, p), p)))
-            out = budget(jnp.asarray(self.t), jnp.asarray(self.states()))
-            self._power = {k: np.asarray(v) for k, v in out.items()}
-        return dict(self._power)
+        return {k: v for k, v in self._budget().items() if k in rod.POWER_KEYS}
 
     def energy(self) -> dict:
-        """Kinetic, elastic (w.r.t. the current eigenstrain) and gravitational energy of
-        every recorded state, (n,) arrays, J."""
-        import jax
-        import jax.numpy as jnp
-
+        """Kinetic, elastic (w.r.t. the current eigenstrain) and gravitational energy at
+        `budget_t`, (m,) arrays, J."""
         from . import rod
 
-        p = rod.make_params(self.scene)
-        e = jax.jit(jax.vmap(lambda t, y: jnp.stack(rod.energies(t, rod.to_scaled(y, p), p))))
-        out = np.asarray(e(jnp.asarray(self.t), jnp.asarray(self.states())))
-        return dict(kinetic=out[:, 0], elastic=out[:, 1], gravitational=out[:, 2])
+        return {k: v for k, v in self._budget().items() if k in rod.ENERGY_KEYS}
+
+    def _budget(self) -> dict:
+        if self.budget is not None:
+            return self.budget
+        if self.__dict__.get("_at_records") is None or len(self._at_records["t"]) != len(self.t):
+            self._at_records = budget_at(self.scene, self.t, self.states())
+        return self._at_records
 
     @property
     def spin(self) -> np.ndarray:
@@ -125,30 +132,57 @@ class RodResult:
 
         if len(self.t) < 2:
             return {}
-        return window_mean(self.t, self.power(), self.scene.run.steady_window)
+        return window_mean(self.budget_t, self.power(), self.scene.run.steady_window)
 
 
-def simulate(scene: Scene, progress: bool = False, initial=None) -> RodResult:
+def budget_at(scene: Scene, t: np.ndarray, states: np.ndarray) -> dict:
+    """rod.budget_record of SI states (n, N+1, W) at times t (n,) s: a dict of (n,)
+    arrays, "t" and rod.POWER_KEYS + rod.ENERGY_KEYS."""
+    import jax
+    import jax.numpy as jnp
+
+    from . import rod
+
+    p = rod.make_params(scene)
+    record = jax.jit(jax.vmap(
+        lambda t, y: rod.budget_record(t / p.t_scale, rod.to_scaled(y, p), p)))
+    out = np.asarray(record(jnp.asarray(t), jnp.asarray(states)))
+    return dict(t=np.asarray(t), **{k: out[:, i] for i, k in
+                                    enumerate(rod.POWER_KEYS + rod.ENERGY_KEYS)})
+
+
+def simulate(scene: Scene, progress: bool = False, initial=None,
+             budget: bool = True) -> RodResult:
     """Integrate `scene` with the rod model. Raises SimulationError on blow-up (with the
     trajectory up to the last good state attached). ``initial``: the state at t = 0,
     (N+1, W) SI in the rod model's layout (RodResult.states()[k], SteadyRolling.state);
-    default: the straight rod at rest on the ground."""
+    default: the straight rod at rest on the ground. ``budget``: take the power budget
+    and the energies at the end of every step (RodResult.budget); False leaves them out
+    of the integration, for runs that need only the motion: it saves ~7 s of the first
+    compile of each scene structure (the budget inside the solver's loop; 20 elements),
+    and `power()` is then taken at the records, where the viscous power reads high."""
     res = simulate_batch([scene], progress=progress,
-                         initial=None if initial is None else [initial])[0]
+                         initial=None if initial is None else [initial],
+                         budget_at_steps=budget)[0]
     if res.status == "failed":
         raise SimulationError(f"{scene.name}: {res.message}", res)
     return res
 
 
 def simulate_batch(scenes: list[Scene], progress: bool = False,
-                   land_on_outputs: bool | None = None, initial=None) -> list[RodResult]:
+                   land_on_outputs: bool = False, initial=None,
+                   budget_at_steps: bool | None = None) -> list[RodResult]:
     """Integrate several scenes of the same structure at once (jax.vmap over the
     parameters): same element count, same kinds and numbers of sources and pushes, same
     run settings; the values (sizes, moduli, angles, amplitudes, times...) may differ.
     Failed members are returned with status "failed" and their good part, not raised.
-    ``land_on_outputs``: the steps end on the output times (default: for a single
-    scene, whose power budget needs the steps' own states; maps pass False).
+    ``land_on_outputs``: the steps end on the output times, so that the records are the
+    steps' own states (default: the steps are free of them, and the records are the
+    solver's cubic interpolant, to the step tolerance).
     ``initial``: one SI start state (N+1, W) per scene (see `simulate`).
+    ``budget_at_steps``: take the power budget and the energies at the end of every
+    step (RodResult.budget); default: for a single scene. Maps leave it out (their
+    members' budgets, if asked for, are taken at the records).
     """
     import jax
     import jax.numpy as jnp
@@ -181,19 +215,20 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
     n_jumps = len(jump_ts[0])
     jumps = jnp.asarray([[t / Tb for t in j] or [0.0] for j, Tb in zip(jump_ts, T)])
     m = s0.rod_model
-    # a single run lands its steps on the outputs (exact records for its power budget);
-    # a batch (maps: no budgets reported) steps freely, ~25% fewer steps
-    land = B == 1 if land_on_outputs is None else land_on_outputs
+    at_steps = B == 1 if budget_at_steps is None else budget_at_steps
     chunk = _batched_chunk(make_chunk(rod.vector_field, m.integrator, p0.n + 1, p0.width,
                                       m.rtol, m.atol, n_jumps, n_out, newton=m.newton,
-                                      land_on_outputs=land,
+                                      land_on_outputs=land_on_outputs,
                                       kinematics=(rod.KINEMATIC_COLUMNS, rod.kinematic_rates),
-                                      symmetry=rod.spin_generator))
+                                      symmetry=rod.spin_generator,
+                                      step_record=rod.budget_record if at_steps else None))
     scales = np.stack([np.asarray(rod.to_si(jnp.ones((1, p.width)), p))[0] for p in params])
     e_ref = np.array([energy_scale(s) for s in scenes])
 
     ts = [0.0]
     traj = [np.asarray(Y) * scales[:, None, :]]  # each (B, N+1, W), SI
+    budget = [[] if at_steps else None for _ in scenes]  # per member: dicts of (k,) arrays
+    budget_end = np.full(B, -np.inf)  # the time of each member's last step record
     status = ["completed"] * B
     message = [""] * B
     stop = np.full(B, -1)  # index of the last good record of members that stopped
@@ -206,7 +241,8 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
     for k in range(n_chunks):
         t0 = k * n_out * dt_out
         c0 = time.perf_counter()
-        ys, ok, ns, nr = chunk(jnp.asarray(t0 / T), jnp.asarray(dt_out / T), Y, dt0, P, jumps)
+        ys, ok, ns, nr, records = chunk(jnp.asarray(t0 / T), jnp.asarray(dt_out / T), Y, dt0,
+                                        P, jumps)
         ys, ok = np.asarray(ys), np.asarray(ok)
         if k == 0:
             compile_time = time.perf_counter() - c0  # includes the first chunk's run
@@ -237,6 +273,16 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
                 if steady_change(np.array(ts), cl, scenes[b]) < run.steady_tolerance:
                     stop[b] = n_rec - 1
                     status[b], message[b] = "steady", f"velocity steady at t = {ts[-1]:.4g} s"
+            if at_steps:  # the finite steps up to the last good record
+                t_steps, vals = np.asarray(records[0][b]) * T[b], np.asarray(records[1][b])
+                # a chunk's start (its first record) is the previous chunk's last step
+                done = (np.isfinite(t_steps) & np.all(np.isfinite(vals), axis=1)
+                        & (t_steps > budget_end[b] + 1e-9 * dt_out))
+                if stop[b] >= 0:
+                    done &= t_steps <= ts[stop[b]] * (1 + 1e-12)
+                budget[b].append(dict(t=t_steps[done], **{
+                    k: vals[done, i] for i, k in enumerate(rod.POWER_KEYS + rod.ENERGY_KEYS)}))
+                budget_end[b] = t_steps[done][-1] if done.any() else budget_end[b]
         if bar:
             if B == 1:  # a batch's members roll at their own speeds
                 bar.set_postfix_str(progress_note(ts, [r[0, :, :3] for r in traj], scenes[0]),
@@ -269,6 +315,10 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
                         lag=Yb[:, :N, 13:16] if p0.has_lag else None, status=status[b],
                         message=message[b], compile_time=compile_time, run_time=run_time,
                         steps=int(steps[b]), rejected_steps=int(rejected[b]))
+        if budget[b] is not None:
+            joined = {k: np.concatenate([part[k] for part in budget[b]]) for k in budget[b][0]}
+            kept = joined["t"] <= t[-1] * (1 + 1e-12)
+            res.budget = {k: v[kept] for k, v in joined.items()}
         if len(t) >= 2:
             res.measures = rolling_measures(t, res.x, scene, spin=res.spin)
         results.append(res)

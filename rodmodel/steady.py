@@ -170,7 +170,7 @@ def solve_steady(scene: Scene, guess=None, check_stability: bool = True,
         # start from where a run of the scene ends
         from .simulation import simulate
 
-        guess = simulate(scene)
+        guess = simulate(scene, budget=False)
     lag = scene.rod_model.elastic_lag
     if guess is None and lag > 0:
         # the elastic lag by continuation from the rolling without it (in two halves):

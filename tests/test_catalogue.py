@@ -18,7 +18,7 @@ LIGHT_RUN = {"run.duration": "1.2 s"}
 
 
 def run(name, **updates):
-    return simulate(with_updates(builtin_scene(name), {**FAST, **updates}))
+    return simulate(with_updates(builtin_scene(name), {**FAST, **updates}), budget=False)
 
 
 @pytest.fixture(scope="module")

@@ -75,7 +75,7 @@ def test_map_tiny(tmp_path, capsys):
     assert (tmp_path / "map.csv").exists() and (tmp_path / "map.png").exists()
     single = simulate_batch([with_updates(builtin_scene("light-angle"), {
         "rod_model.n_elements": 16, "run.duration": "0.1 s", "run.stop_when_steady": False,
-        "light.angle": "40 deg"})], land_on_outputs=False)[0]
+        "light.angle": "40 deg"})], budget_at_steps=False)[0]
     v = float(ds["steady_velocity"].sel({"light.angle": 40.0}))
     assert abs(v - single.measures["steady_velocity"]) <= 1e-6 * abs(v)
 

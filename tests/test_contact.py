@@ -154,7 +154,7 @@ def test_a_swollen_section_lifts_the_rod_by_its_mean_transverse_eigenstretch():
     d["stimulus"] = [dict(d["stimulus"][0], amplitude=amp, elevation=0.0, azimuth=az)
                      for az in (0.0, math.pi)]
     scene = scene_from_dict(d)
-    r = simulate(scene)
+    r = simulate(scene, budget=False)
     R, nu_s = scene.rod.radius, scene.rod.stimulus_poisson_ratio
     mean = 2 * amp * float(section_factors(1.0)[0][0])
     sink = scene.rod_model.contact_penetration * R * (1 + mean) ** (-2 / 3)

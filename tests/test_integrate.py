@@ -178,7 +178,7 @@ def test_kinematic_newton_update_is_the_full_newton_update():
         "rod_model.n_elements": 8, "rod.density": "1.1e3 kg/m^3", "run.duration": "0.4 s",
         "run.stop_when_steady": False})
     p = rod.make_params(s)
-    r = simulate(s)
+    r = simulate(s, budget=False)
     y = rod.to_scaled(jnp.asarray(r.states()[-1]), p)
     t = float(r.t[-1] / p.t_scale)
     f = lambda yy: rod.vector_field(t, yy, p)  # noqa: E731
@@ -257,7 +257,7 @@ def test_rosenbrock_and_esdirk_agree_on_a_rolling_rod(density):
     base = with_updates(builtin_scene("light-angle"), {
         "rod_model.n_elements": 8, "rod.density": density, "run.duration": "0.4 s",
         "run.stop_when_steady": False})
-    res = {i: simulate(with_updates(base, {"rod_model.integrator": i}), progress=False)
+    res = {i: simulate(with_updates(base, {"rod_model.integrator": i}), budget=False)
            for i in ("ros34pw2", "kvaerno3", "kvaerno3_reduced")}
     a, b = res["ros34pw2"], res["kvaerno3"]
     assert a.status == b.status == res["kvaerno3_reduced"].status == "completed"

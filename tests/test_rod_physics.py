@@ -11,7 +11,7 @@ from rodmodel import rod
 from rodmodel import rotations as rot
 from rodmodel.scene import (Damping, Ground, Rod, RodModelSettings, Run, Scene, Source,
                             builtin_scene, scene_from_dict, scene_to_dict, with_updates)
-from rodmodel.simulation import simulate
+from rodmodel.simulation import budget_at, simulate
 from rodmodel.stimulus import section_factors
 
 
@@ -30,7 +30,7 @@ def test_free_rod_takes_the_cross_section_eigen_curvature():
         stimulus=(Source(kind="light", amplitude=amp, elevation=0.0),),
         run=Run(duration=0.3, output_interval=0.05, stop_when_steady=False),
         rod_model=RodModelSettings(n_elements=16, rtol=1e-6, atol=1e-8))
-    res = simulate(scene)
+    res = simulate(scene, budget=False)
     R = scene.rod.radius
     expected = section_factors(1.0)[1][0] * abs(amp) / R
     q = jnp.asarray(res.q[-1])
@@ -64,7 +64,7 @@ def _downhill_acceleration(res, scene):
 
 def test_rolls_without_slip_down_an_incline():
     scene = _incline_scene(mu=0.5)  # mu >= tan(10 deg)/3 = 0.059
-    res = simulate(scene)
+    res = simulate(scene, budget=False)
     a = _downhill_acceleration(res, scene)
     assert a == pytest.approx(2.0 / 3.0 * 9.81 * math.sin(scene.ground.incline), rel=0.02)
     # and it rolls: spin rate matches v / R at the end
@@ -74,7 +74,7 @@ def test_rolls_without_slip_down_an_incline():
 
 def test_slides_when_friction_is_far_too_small():
     scene = _incline_scene(mu=0.01)
-    res = simulate(scene)
+    res = simulate(scene, budget=False)
     a = _downhill_acceleration(res, scene)
     al = scene.ground.incline
     assert a == pytest.approx(9.81 * (math.sin(al) - 0.01 * math.cos(al)), rel=0.02)
@@ -119,7 +119,7 @@ def test_a_push_on_the_output_times_is_the_push_just_off_them():
     for start, dv in ((0.17, 5e-3), (0.17 + 1e-7, 5e-3), (0.17 + 1e-7, 0.0)):
         sd = scene_to_dict(base, units=False)
         sd["push"] = [{"start": start, "duration": 0.01, "delta_v": [0.0, dv, 0.0]}]
-        runs.append(simulate(scene_from_dict(sd)))
+        runs.append(simulate(scene_from_dict(sd), budget=False))
     on, off, _ = runs
     assert on.status == off.status == "completed"
     cm_on, cm_off, cm_0 = (mass_centre(r.x) for r in runs)
@@ -140,7 +140,7 @@ def test_frictionless_rod_keeps_its_mass_centre_while_it_bends():
     terms, so it cost a second 20 s compile; rolling is test_catalogue's)."""
     slip = simulate(with_updates(builtin_scene("light-angle"), {
         "rod_model.n_elements": 8, "run.duration": "0.2 s", "run.stop_when_steady": False,
-        "ground.friction": 0.0}))
+        "ground.friction": 0.0}), budget=False)
     assert np.max(np.abs(slip.x[-1] - slip.x[0])) > slip.scene.rod.radius  # it does bend
     assert slip.measures["mean_velocity"] < 1e-9  # m/s: 1e-6 of 1 mm/s
 
@@ -158,7 +158,7 @@ def test_energy_is_conserved_without_damping_friction_or_stimulus():
         rod_model=RodModelSettings(n_elements=8, rtol=1e-5, atol=1e-7))
     res = simulate(scene)
     E = sum(res.energy().values())
-    after = res.t > 0.05
+    after = res.budget_t > 0.05
     period = 2 * math.pi / (22.37 / scene.rod.length**2 * math.sqrt(
         scene.rod.youngs_modulus * scene.rod.second_moment / (scene.rod.density * scene.rod.area)))
     assert (res.t[-1] - 0.05) / period > 8  # many oscillation periods
@@ -176,7 +176,7 @@ def test_power_budget_closes(response_time, law, bending_viscosity, bending_elas
     """Rolling under light with damping, friction and (optionally) a response lag: the
     change of kinetic + elastic + gravitational energy equals the time integral of the
     stimulus power minus viscous dissipation plus the ground's power (rod.power_budget,
-    computed independently of the integrator from each recorded state). With the finite
+    computed independently of the integrator at the end of each step). With the finite
     section law the stiffness moves with the field, and the stimulus power includes
     the elastic energy that change puts in. With bending viscosity and elasticity
     factors the dynamics, the dissipation and the elastic energy carry them (the same
@@ -193,16 +193,28 @@ def test_power_budget_closes(response_time, law, bending_viscosity, bending_elas
     res = simulate(scene)
     P = res.power()
     E = sum(res.energy().values())
-    # from 0.05 s on: the first milliseconds after the light switches on are a
-    # viscous transient faster than the records, which the trapezoidal rule cannot follow
-    keep = res.t >= 0.05
-    t, E = res.t[keep], E[keep]
-    net = (P["stimulus"] - P["viscous"] + P["contact"] + P["push"])[keep]
+    # at the end of every step (RodResult.budget_t), from the light switching on: the
+    # trapezoidal rule over the steps follows its fast viscous transient too (over the
+    # 2 ms records it missed 4% of the drive there: 1e-4 from 0.05 s on)
+    t = res.budget_t
+    net = P["stimulus"] - P["viscous"] + P["contact"] + P["push"]
     work = np.concatenate([[0.0], np.cumsum(0.5 * (net[1:] + net[:-1]) * np.diff(t))])
-    drive = np.trapezoid(P["stimulus"][keep], t)
+    drive = np.trapezoid(P["stimulus"], t)
     assert drive > 0 and np.all(P["viscous"] >= 0)
     assert np.abs(P["contact"]).max() > 0  # friction and contact take part
-    assert np.abs((E - E[0]) - work).max() < 0.01 * drive
+    assert np.abs((E - E[0]) - work).max() < 1e-3 * drive
+    # the budget's samples are the start and the accepted steps' ends (the run's last
+    # chunk may step past its duration); where a step ends on a record (each chunk's
+    # end) the budget is the record's own
+    assert 2 * len(res.t) < len(t) <= res.steps - res.rejected_steps + 1
+    assert t[0] == res.t[0] and np.all(np.diff(t) > 0)
+    i, j = np.nonzero(np.abs(res.t[:, None] - t[None, :]) < 1e-12)
+    assert len(i) >= 10
+    own = budget_at(scene, res.t[i], res.states()[i])
+    scale = {**dict.fromkeys(rod.POWER_KEYS, np.abs(P["stimulus"]).max()),
+             **dict.fromkeys(rod.ENERGY_KEYS, np.abs(E).max())}
+    for k, size in scale.items():
+        np.testing.assert_allclose(res.budget[k][j], own[k], rtol=1e-9, atol=1e-9 * size)
 
 
 def _resultants_at(**factors):

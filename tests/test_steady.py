@@ -20,7 +20,7 @@ def test_steady_climb_is_the_runs_steady_state():
     transient then decays at >= 9.5/s (the solve's slowest excitable mode), so the run's
     figures are converged well inside 0.1%. Measured: 1.26874 against 1.26883 mm/s."""
     scene = builtin_scene("phototropic-incline")
-    run = simulate(scene)
+    run = simulate(scene, budget=False)
     sol = solve_steady(scene)
     assert run.status == "steady"
     # the axial drift (odd under the mirror, 6.8/s) is what a 5 s run only just seeds
@@ -56,7 +56,7 @@ def test_unstable_state_grows_at_the_predicted_rate():
     assert sol.measures["steady_velocity"] < 1e-12
     y = sol.state.copy()
     y[:, 4] += 1e-7  # m/s along the ground's e_y, the rolling direction
-    run = simulate(scene, initial=y)
+    run = simulate(scene, initial=y, budget=False)
     vy = run.v[:, :, 1].mean(axis=1)
     late = run.t >= 0.05
     measured = np.polyfit(run.t[late], np.log(np.abs(vy[late])), 1)[0]

@@ -4,6 +4,7 @@
         [--integrators ros34pw2 kvaerno3 kvaerno3_reduced] [--newton newton chord]
     python -m validation.bench_rod --steady [--repeats 3] [--elements 20 32]
     python -m validation.bench_rod --from-rolling 1 --duration "2 s" [--output-interval "0.05 s"]
+    python -m validation.bench_rod --duration "5 s" --densities "1.1e3 kg/m^3"
 
 Runs the light-angle scene (60 deg) at the paper's mass-scaled density (1.1e6 kg/m^3)
 and at the real density (1.1e3 kg/m^3). Each case compiles once (reported), then is run
@@ -14,7 +15,9 @@ and gives its velocity's error against REFERENCE_MM_S.
 rest, with the light held on, so that the throughput is that of the rolling alone: from
 rest, the light coming on and the rod's fall onto its side take most of the steps of
 the first second at the real density (175 of 246 in its first 60 ms, 50 elements,
-50 ms outputs).
+50 ms outputs). A run is integrated in chunks of a twentieth of its duration (at most
+half the steady window), each ending on a step, so a short --duration caps the steps
+too (1 s: 50 ms chunks); the scene's own 5 s runs in 0.25 s chunks.
 """
 
 from __future__ import annotations
@@ -98,11 +101,12 @@ def main(argv=None) -> None:
                     default=["ros34pw2", "kvaerno3", "kvaerno3_reduced"])
     ap.add_argument("--newton", nargs="+", default=["newton"],
                     help="root finders of diffrax's ESDIRK stages (chord, newton, verychord)")
+    ap.add_argument("--densities", nargs="+", default=["1.1e6 kg/m^3", "1.1e3 kg/m^3"],
+                    help="rod densities (default: the paper's mass-scaled and the real one)")
     ap.add_argument("--steady", action="store_true",
                     help="time the steady-rolling solve (rodmodel.steady) instead of runs")
     ap.add_argument("--output-interval", default=None, metavar="DT",
-                    help="the runs' output interval (default: the scene's, 0.01 s); a "
-                         "single run's steps land on the outputs, so they are at most DT")
+                    help="the runs' output interval (default: the scene's, 0.01 s)")
     ap.add_argument("--from-rolling", type=float, default=None, metavar="T",
                     help="start from the rod model's own state at T s of a run from rest "
                          "(light held on): the throughput of the rolling alone")
@@ -115,7 +119,7 @@ def main(argv=None) -> None:
           "wall s (median) | sim s / wall s | steps (rejected) | steady v mm/s |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for n in args.elements:
-        for rho in ("1.1e6 kg/m^3", "1.1e3 kg/m^3"):
+        for rho in args.densities:
             # ros34pw2 has no root finder and kvaerno3_reduced its own: one row each
             for integ, newton in dict.fromkeys(
                     (i, r if i not in OWN_ROOT_FINDER else "newton")

@@ -20,7 +20,7 @@ from rodmodel.simulation import simulate
 
 
 def steady_velocity(scene, beta: float) -> float:
-    r = simulate(with_updates(scene, {"damping.time": beta}))
+    r = simulate(with_updates(scene, {"damping.time": beta}), budget=False)
     return r.measures["steady_velocity"]
 
 

@@ -144,8 +144,8 @@ def _simulated_points(scenes, shape, batch_size, bar):
     for i in range(0, len(scenes), batch_size):
         batch = scenes[i:i + batch_size]
         pad = [batch[-1]] * (batch_size - len(batch)) if len(scenes) > batch_size else []
-        # maps report no power budgets: the steps need not land on the outputs
-        res = simulate_batch(batch + pad, land_on_outputs=False)[:len(batch)]
+        # maps report no power budgets: none is taken at the steps
+        res = simulate_batch(batch + pad, budget_at_steps=False)[:len(batch)]
         compile_time += res[0].compile_time
         measures += [r.measures for r in res]
         status += [r.status for r in res]
@@ -186,7 +186,7 @@ def _steady_points(scenes, shape, batch_size, bar):
             status[k] = "steady-state" + (" (drifting)" if sol.status == "drifting" else "")
             path = (path + [(idx, sol)])[-2:]
         else:  # not what a run reaches: run it
-            res = simulate_batch([sc], land_on_outputs=False)[0]
+            res = simulate_batch([sc], budget_at_steps=False)[0]
             measures[k], status[k], methods[k] = res.measures, res.status, "simulate"
             if res.status != "failed":
                 polished = solve_steady(sc, guess=res, split_modes=False)

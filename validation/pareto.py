@@ -107,10 +107,10 @@ def _timed(scene, measure: str) -> dict:
     from rodmodel.simulation import simulate
 
     t0 = time.perf_counter()
-    simulate(scene, progress=False)
+    simulate(scene, progress=False, budget=False)
     first = time.perf_counter() - t0
     t0 = time.perf_counter()
-    r = simulate(scene, progress=False)
+    r = simulate(scene, progress=False, budget=False)
     wall = time.perf_counter() - t0
     return dict(velocity_mm_s=1e3 * r.measures[measure], wall_s=wall,
                 compile_s=max(first - wall, 0.0), steps=r.steps,

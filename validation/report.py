@@ -179,7 +179,8 @@ def rod_run_for_track(scene, track: dict, quick: bool = False, progress: bool = 
 
     end = scene.run.duration if quick else float(track["time"][-1])
     return simulate(with_updates(scene, {"run.duration": f"{end} s",
-                                         "run.stop_when_steady": False}), progress=progress)
+                                         "run.stop_when_steady": False}), progress=progress,
+                    budget=False)
 
 
 def rod_along_track(scene, track: dict, quick: bool = False, progress: bool = False) -> dict:

@@ -107,8 +107,10 @@ def run_sweep(scene, sweep: Sweep, log=print, model: str = "rod") -> list[dict]:
 
     if model == "fem3d":
         from fem3d.simulate import simulate
+        rod_only = {}
     else:
         from rodmodel.simulation import simulate
+        rod_only = {"budget": False}  # the sweep reports the motion only
 
     rows = []
     for value, num in zip(sweep.values, sweep.numeric):
@@ -135,7 +137,7 @@ def run_sweep(scene, sweep: Sweep, log=print, model: str = "rod") -> list[dict]:
             warnings.filterwarnings("ignore", message="fem3d.mesh:")
             for sc in refined_pair(s, model):
                 try:
-                    runs.append(simulate(sc, progress=False))
+                    runs.append(simulate(sc, progress=False, **rod_only))
                 except SimulationError as err:  # keeps the good part in err.result
                     runs.append(err.result)
         wall = time.perf_counter() - t0
