@@ -13,13 +13,8 @@ from . import jitcache as _jitcache  # noqa: E402
 _jitcache.fast_compile()
 
 
-def simulate(scene, progress=False, initial=None, budget=True):
-    """Run `scene` (a Scene) with the rod model; see rodmodel.simulation.simulate."""
-    from .simulation import simulate as _simulate
-
-    return _simulate(scene, progress=progress, initial=initial, budget=budget)
-
-
+# one signature and one set of defaults: the function itself (its module imports no JAX)
+from .simulation import simulate  # noqa: E402
 from .scene import Scene, SceneError, builtin_scene, catalogue, load_scene  # noqa: E402
 
 __all__ = ["Scene", "SceneError", "builtin_scene", "catalogue", "load_scene", "simulate"]
