@@ -499,21 +499,6 @@ def vector_field(t_s, y_s, p: RodParams):
 
 
 # --------------------------------------------------------------------------- diagnostics
-def energies(t, y_s, p: RodParams):
-    """(kinetic, elastic w.r.t. the material's eigenstrain at time t (s), gravitational), J."""
-    y = to_si(y_s, p)
-    N = p.n
-    x, v, q, w = y[:, X], y[:, V], rot.normalize(y[:N, Q]), y[:N, W]
-    kin = 0.5 * jnp.sum(p.node_mass * jnp.sum(v**2, -1)) + 0.5 * jnp.sum(p.body_inertia * w**2)
-    sig, kap = strains(x, q, jnp.zeros((N, 3)), p)
-    mean, kstar, stiff = section_law(t, rot.to_matrix(q), p)
-    if p.has_lag:  # the material's own (lagged) eigenstrain
-        mean, kstar = lagged_eigenstrain(y, p)
-    ela = _elastic_energy(*elastic_strains(sig, kap, mean, kstar), stiff, p)
-    grav = -jnp.sum(p.node_mass * (x @ p.gravity))
-    return kin, ela, grav
-
-
 def _elastic_energy(sig_e, kap_e, stiff, p: RodParams):
     n, m = section_stresses(sig_e, p.elastic_kappa * kap_e, stiff, p)
     return 0.5 * p.l0 * (jnp.sum(n * sig_e) + jnp.sum(m * kap_e))
@@ -554,8 +539,8 @@ def section_resultants(t, y_s, p: RodParams):
     return dict(n_elastic=n_el, m_elastic=m_el, n_viscous=n_v, m_viscous=m_v)
 
 
-def power_budget(t, y_s, p: RodParams):
-    """Where the mechanical energy comes from and goes, at one state (W):
+def budget(t, y_s, p: RodParams):
+    """Where the mechanical energy comes from and goes, at one state: the powers (W)
 
     stimulus  power of the elastic stresses on the rate of the eigenstrain field,
               -(n_el . d sigma*/dt + m_el . d kappa*/dt) l0 summed: the drive (the field
@@ -564,8 +549,14 @@ def power_budget(t, y_s, p: RodParams):
     viscous   Kelvin–Voigt dissipation, beta (dsigma S dsigma + dkappa B F_b dkappa) l0 >= 0;
     contact   power of the ground's forces and couples (penalty, contact damping and
               friction; negative: friction and impact losses);
-    push      power of the pushes.
+    push      power of the pushes;
+    and the energies (J) they change:
+    kinetic   of the nodes' velocities and the elements' spins;
+    elastic   w.r.t. the material's (acting; with a lag, the lagged) eigenstrain at t;
+    gravitational.
     d/dt (kinetic + elastic + gravitational) = stimulus - viscous + contact + push.
+    The elastic energy is the one the stimulus power differentiates (one section law
+    evaluation for both).
     """
     y = to_si(y_s, p)
     N = p.n
@@ -584,6 +575,7 @@ def power_budget(t, y_s, p: RodParams):
                                              dmean, dkstar)
         stimulus = p.l0 * (jnp.sum(p.S * sig_e * rate_sig)
                            + jnp.sum(p.B * p.elastic_kappa * kap_e * rate_kap))
+        elastic = _elastic_energy(sig_e, kap_e, stiff, p)
     else:
         # the field moves with time (schedule) and through the turning material: its
         # power is the elastic energy's rate at fixed strains (with the finite law the
@@ -594,7 +586,7 @@ def power_budget(t, y_s, p: RodParams):
             return _elastic_energy(*elastic_strains(sig, kap, mean, kstar), stiff, p), (
                 stiff, mean, kstar)
 
-        _, stimulus, (stiff, mean, kstar) = jax.jvp(
+        elastic, stimulus, (stiff, mean, kstar) = jax.jvp(
             field_energy, (t, zero), (jnp.ones_like(t), w), has_aux=True)
     if p.has_elastic_lag:
         # the lag's turn of the elastic couple is not from the elastic energy: its power
@@ -612,7 +604,11 @@ def power_budget(t, y_s, p: RodParams):
         fc, cc = ground_contact(x, v, rot.to_matrix(qn), w, p, contact_radius(mean, p))
         contact = jnp.sum(fc * v) + jnp.sum(cc * w)
     push = jnp.sum(p.node_mass * (v @ push_acceleration(t, p)))
-    return dict(stimulus=stimulus, viscous=viscous, contact=contact, push=push)
+    kinetic = 0.5 * (jnp.sum(p.node_mass * jnp.sum(v**2, -1))
+                     + jnp.sum(p.body_inertia * w**2))
+    gravitational = -jnp.sum(p.node_mass * (x @ p.gravity))
+    return dict(stimulus=stimulus, viscous=viscous, contact=contact, push=push,
+                kinetic=kinetic, elastic=elastic, gravitational=gravitational)
 
 
 POWER_KEYS = ("stimulus", "viscous", "contact", "push")
@@ -620,8 +616,7 @@ ENERGY_KEYS = ("kinetic", "elastic", "gravitational")
 
 
 def budget_record(t_s, y_s, p: RodParams):
-    """`power_budget` (W) and `energies` (J) of one state as a (7,) vector in the order
-    POWER_KEYS + ENERGY_KEYS, at scaled time t_s (the integrator's step records)."""
-    t = t_s * p.t_scale
-    P = power_budget(t, y_s, p)
-    return jnp.stack([P[k] for k in POWER_KEYS] + list(energies(t, y_s, p)))
+    """`budget` of one state as a (7,) vector in the order POWER_KEYS + ENERGY_KEYS
+    (W, J), at scaled time t_s (the integrator's step records)."""
+    b = budget(t_s * p.t_scale, y_s, p)
+    return jnp.stack([b[k] for k in POWER_KEYS + ENERGY_KEYS])

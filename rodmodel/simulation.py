@@ -75,7 +75,7 @@ class RodResult:
         return self.budget["t"] if self.budget is not None else self.t
 
     def power(self) -> dict:
-        """The power budget (rod.power_budget) at `budget_t`, (m,) arrays, W: stimulus
+        """The power budget (rod.budget) at `budget_t`, (m,) arrays, W: stimulus
         (the drive), viscous (>= 0, lost), contact (friction and impacts) and push;
         their sum (viscous counted negative) is d(energy)/dt. Exact for a single run,
         taken at the steps' own states; members of a batch (maps) take it at the
@@ -138,17 +138,28 @@ class RodResult:
 def budget_at(scene: Scene, t: np.ndarray, states: np.ndarray) -> dict:
     """rod.budget_record of SI states (n, N+1, W) at times t (n,) s: a dict of (n,)
     arrays, "t" and rod.POWER_KEYS + rod.ENERGY_KEYS."""
-    import jax
     import jax.numpy as jnp
 
     from . import rod
 
     p = rod.make_params(scene)
-    record = jax.jit(jax.vmap(
-        lambda t, y: rod.budget_record(t / p.t_scale, rod.to_scaled(y, p), p)))
-    out = np.asarray(record(jnp.asarray(t), jnp.asarray(states)))
+    out = np.asarray(_budget_records()(jnp.asarray(t), jnp.asarray(states), p))
     return dict(t=np.asarray(t), **{k: out[:, i] for i, k in
                                     enumerate(rod.POWER_KEYS + rod.ENERGY_KEYS)})
+
+
+@functools.cache
+def _budget_records():
+    """rod.budget_record over SI records (t (n,), states (n, N+1, W), params), jitted
+    once: the parameters are an argument, so scenes of one structure share the compile."""
+    import jax
+
+    from . import rod
+
+    def record(t, y, p):
+        return rod.budget_record(t / p.t_scale, rod.to_scaled(y, p), p)
+
+    return jax.jit(jax.vmap(record, in_axes=(0, 0, None)))
 
 
 def simulate(scene: Scene, progress: bool = False, initial=None,

@@ -358,7 +358,8 @@ def same_state(scene: Scene, state) -> dict:
             "spin_rate": {"3D": float(model.spin(st.u, st.v)), "rod": float(np.mean(spin))},
             "moments": {k: a.tolist() for k, a in moments.items()}, "rms": rms,
             "power": {"3D": model.power_budget(st),
-                      "rod": {k: float(a) for k, a in rod.power_budget(st.t, b["ys"], p).items()}}}
+                      "rod": {k: float(a) for k, a in rod.budget(st.t, b["ys"], p).items()
+                              if k in rod.POWER_KEYS}}}
 
 
 def section_law_fit(moments: dict, spin: float) -> dict:
