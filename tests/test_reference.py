@@ -112,6 +112,15 @@ def test_reference_for_takes_the_finest_settled_run_of_a_point():
      'settled = false\nmesh_converged = false\ndate = "d"\ncommand = "c"\n'
      '[point.track]\ntime_s = [0, 1]\ndistance_mm = [0, 1]\nchord_mm = [3, 3]\n'
      'heading_deg = [0, -1, -2]', "one value per time"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\nspin_rate = "5 mm/s"\n'
+     'steady_velocity = "1 mm/s"\nsettled = true\nmesh_converged = false\ndate = "d"\n'
+     'command = "c"', "spin_rate"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\nspin_rate = 0\n'
+     'steady_velocity = "1 mm/s"\nsettled = true\nmesh_converged = false\ndate = "d"\n'
+     'command = "c"', "spin_rate"),
+    ('scene = "light-angle"\nset = {}\nmesh = "coarse"\nhex = 1\nunstable = true\n'
+     'spin_rate = "-1 rad/s"\nsettled = false\nmesh_converged = false\ndate = "d"\n'
+     'command = "c"', "spin_rate: the point is unstable"),
 ])
 def test_a_bad_point_is_refused_by_field(tmp_path, text, field):
     _refused_by_field(tmp_path, "point", text, field, load_points)
@@ -453,3 +462,34 @@ def test_the_report_names_what_the_rod_model_misses_outside_the_target():
     assert "- **light.angle = 30 deg** (-34.00%): not analysed yet" in text
     assert "light.angle = 75 deg**" not in text
     assert "what it misses" not in markdown([case], quick=True)
+
+
+def test_the_report_sets_the_rod_models_spin_beside_the_3d_runs(tmp_path):
+    """A point's stored spin is read in rad/s from any unit of angular velocity, and the
+    report prints the rod model's spin beside it with their relative difference, or a
+    dash where the point stores none."""
+    from validation.report import markdown
+
+    path = tmp_path / "ref.toml"
+    path.write_text('[[point]]\nscene = "light-angle"\nset = {}\nmesh = "coarse"\n'
+                    'hex = 1\nsteady_velocity = "1 mm/s"\nspin_rate = "-60 rpm"\n'
+                    'settled = true\nmesh_converged = false\ndate = "d"\ncommand = "c"\n')
+    (p,) = load_points(path)
+    assert p.spin_rate == pytest.approx(-2 * math.pi, rel=1e-12)
+
+    def row(angle, spin3):
+        return {"light.angle": angle, "unit": "deg", "rod_steady_velocity": 1e-3,
+                "rod_refined_steady_velocity": 1e-3, "rod_numerical_error": 0.0,
+                "fem3d_steady_velocity": 1e-3, "rod_vs_fem3d": 0.0,
+                "fem3d_source": "medium", "fem3d_unstable": False, "rod_status": "steady-state",
+                "rod_spin_rate": -4.654, "fem3d_spin_rate": spin3,
+                "rod_vs_fem3d_spin": (4.654 - abs(spin3)) / abs(spin3)}
+
+    case = {"figure": "fig11", "scene": "light-angle", "key": "light.angle", "paper": "p",
+            "targeted": True, "fem3d_mesh": None,
+            "rows": [row(30.0, -4.770), row(45.0, math.nan)]}
+    lines = [ln for ln in markdown([case], quick=False).splitlines() if ln.startswith("| ")]
+    assert "spin rod / 3D (rad/s)" in lines[0]
+    assert "| -4.654 / -4.77 (-2.43%) |" in lines[1]
+    assert len(lines[1].split("|")) == len(lines[0].split("|"))
+    assert "| +0.00% | — | — |" in lines[2] and len(lines[2].split("|")) == len(lines[0].split("|"))

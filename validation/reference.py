@@ -37,14 +37,14 @@ __all__ = ["ReferencePoint", "Gap", "load_points", "load_gaps", "same_physics", 
 
 DEFAULT_PATH = Path(__file__).with_name("reference_3d.toml")
 _OPTIONAL = {"note", "extrapolated_velocity", "unstable", "radius_of_curvature", "drifting",
-             "track"}
+             "track", "spin_rate"}
 
 #: the parts of a scene that set its physics (the rest is numerics and output)
 PHYSICS = ("rod", "damping", "ground", "stimulus", "push")
 
 _KEYS = {"scene", "set", "mesh", "hex", "steady_velocity", "settled", "mesh_converged",
          "date", "command", "note", "extrapolated_velocity", "unstable", "radius_of_curvature",
-         "drifting", "track"}
+         "drifting", "track", "spin_rate"}
 #: the columns of a point's `track` (each a list, one value per time), and its optional
 #: ones (a turning rod's heading; the tracks stored before 2026-12-15 have none)
 _TRACK = {"time_s": "time", "distance_mm": "distance", "chord_mm": "chord"}
@@ -79,6 +79,9 @@ class ReferencePoint:
     # time (s), distance rolled (m) and ground chord (m), (n,) arrays (rodmodel.measures.
     # shape_track); None: not stored
     track: dict | None = field(default=None, hash=False, compare=False)
+    # the run's steady spin about the rod axis (rad/s, signed as its summary's spin_rate;
+    # nan: not stored): on the run's own mesh, not extrapolated
+    spin_rate: float = math.nan
 
     @property
     def has_velocity(self) -> bool:
@@ -145,10 +148,19 @@ def _point(d: dict, where: str) -> ReferencePoint:
             raise SceneError(f"{where}.{key}: true or false, got {d[key]!r}")
     extra = _optional_positive(d, "extrapolated_velocity", "m/s", where)
     radius = _optional_positive(d, "radius_of_curvature", "m", where)
+    spin = math.nan
+    if "spin_rate" in d:
+        if kind:
+            raise SceneError(f"{where}.spin_rate: the point is {kind}, with no steady "
+                             "spin; say what it did in `note`")
+        spin = to_si(d["spin_rate"], "rad/s", f"{where}.spin_rate")
+        if spin == 0:
+            raise SceneError(f"{where}.spin_rate: a rolling run's spin is not 0; give its "
+                             "summary's spin_rate, e.g. '-9.7 rad/s'")
     return ReferencePoint(scene, dict(d["set"]), str(d["mesh"]), int(d["hex"]), v,
                           d["settled"], d["mesh_converged"], str(d["date"]),
                           str(d["command"]), str(d.get("note", "")), extra, unstable, radius,
-                          drifting, track)
+                          drifting, track, spin)
 
 
 def _optional_positive(d: dict, key: str, unit: str, where: str) -> float:

@@ -102,14 +102,15 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
         for s in scenes:
             r = simulate_fem(with_updates(s, {"fem3d.mesh": fem_mesh}), progress=progress)
             fem.append((r.measures.get("steady_velocity", math.nan),
-                        f"{fem_mesh}, run here ({r.status})", False))
+                        f"{fem_mesh}, run here ({r.status})", False,
+                        r.measures.get("spin_rate", math.nan)))
     else:
         from .reference import load_points, reference_for
 
         points = load_points()
         refs = [reference_for(s, points) for s in scenes]
-        fem = [(ref.velocity, f"{ref.label()}, stored {ref.date}", ref.unstable)
-               if ref else (math.nan, "", False) for ref in refs]
+        fem = [(ref.velocity, f"{ref.label()}, stored {ref.date}", ref.unstable,
+                ref.spin_rate) if ref else (math.nan, "", False, math.nan) for ref in refs]
         # a 3D point stored with its track (one that kept changing shape, or took long
         # to settle): the rod model runs the same time from the same start and is
         # compared along it
@@ -120,7 +121,8 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
     rows = []
     for i, value in enumerate(axis.values):
         v, vf = float(base["steady_velocity"][i]), float(fine["steady_velocity"][i])
-        v3, source, unstable = fem[i]
+        v3, source, unstable, spin3 = fem[i]
+        spin = float(base["spin_rate"][i])
         f_sv = g_sv = tau_sv = v_sv = math.nan
         if section_mesh and not quick and math.isfinite(v3):
             from rodmodel.scene import scene_to_toml
@@ -154,6 +156,10 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             "fem3d_source": source,
             "fem3d_unstable": unstable,  # the 3D rod ran away: no velocity to compare
             "rod_vs_fem3d": relative_difference(v, v3),
+            # the spins (rad/s), the 3D run's on its own mesh: where the speeds differ and
+            # the spins agree, the difference is in the rolling per turn, v / omega
+            "rod_spin_rate": spin, "fem3d_spin_rate": spin3,
+            "rod_vs_fem3d_spin": relative_difference(abs(spin), abs(spin3)),  # < 0: slower
             # the 3D rod kept changing shape: the rod model along its track instead
             "fem3d_drifting": bool(refs[i] and refs[i].drifting),
             **({f"track_{k}": x for k, x in tracks[i].items()} if i in tracks else {}),
@@ -218,16 +224,19 @@ def markdown(cases: list[dict], quick: bool) -> str:
               "the elastic couple's lag `rod_model.elastic_lag` = τ_e, fitted over six "
               "sections along half the rod put on a slice of the 3D section at the rod's "
               "own steady rolling, validation.section.slice_viscosity); the verdict is the "
-              "default rod model's, then this one's.", ""]
+              "default rod model's, then this one's. *Spin*: the rod model's steady spin "
+              "about its axis against the 3D run's, on that run's mesh (not extrapolated): "
+              "where the speeds differ and the spins agree, the difference is in how far "
+              "the rod rolls per turn (v / ω), not in the section's couples.", ""]
     for c in cases:
         key = c["key"]
         lines += [f"## {c['figure']} ({c['scene']}, varying {key})", "",
                   f"Paper: {c['paper']}.", ""]
         lines += [f"| {key} ({c['rows'][0]['unit']}) | rod v (mm/s) | refined (mm/s) | "
-                  "numerical error | 3D v (mm/s) | rod vs 3D | "
+                  "numerical error | 3D v (mm/s) | rod vs 3D | spin rod / 3D (rad/s) | "
                   "rod + 3D section v (mm/s) [f, g, τ_e ms] | "
                   "its vs 3D | verdict | 3D source |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         outside = []  # the targeted rows outside the target: what the rod model misses
         for r in c["rows"]:
             d = r["rod_vs_fem3d"]
@@ -271,11 +280,14 @@ def markdown(cases: list[dict], quick: bool) -> str:
                 f"{_mm(r['rod_section_viscosity_steady_velocity'])} [{f_sv:.3f}, "
                 f"{r.get('section_elasticity', math.nan):.3f}, "
                 f"{1e3 * r.get('section_elastic_lag_s', math.nan):.2f}]")
+            spin3 = r.get("fem3d_spin_rate", math.nan)
+            spins = "—" if not math.isfinite(spin3) else (
+                f"{r['rod_spin_rate']:.4g} / {spin3:.4g} ({_pct(r['rod_vs_fem3d_spin'])})")
             lines.append(f"| {r[key]:.4g} | {_mm(r['rod_steady_velocity'])} | "
                          f"{_mm(r['rod_refined_steady_velocity'])} | "
                          f"{_pct(r['rod_numerical_error'])} | "
                          f"{'runs away' if r.get('fem3d_unstable') else 'drifts' if r.get('fem3d_drifting') else _mm(r['fem3d_steady_velocity'])}"
-                         f" | {_pct(d)} | {sv} | "
+                         f" | {_pct(d)} | {spins} | {sv} | "
                          f"{_pct(r.get('rod_section_viscosity_vs_fem3d', math.nan))} | {verdict} | "
                          f"{r['fem3d_source'] or '—'} |")
         lines += [""]
