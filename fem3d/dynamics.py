@@ -587,7 +587,7 @@ class DynamicModel:
 
     def power_budget(self, state: "DynState") -> dict:
         """Where the mechanical energy comes from and goes at one state (W),
-        the rod model's budget (:func:`rodmodel.rod.power_budget`) in 3D:
+        the rod model's budget (:func:`rodmodel.rod.budget`) in 3D:
 
         stimulus  dW/d eps . d eps/dt, the power of the elastic stresses on the
                   rate of the eigenstrain (the drive: the Eulerian field moves

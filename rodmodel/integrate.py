@@ -625,7 +625,7 @@ def make_chunk(vector_field, integrator: str, n_blocks: int, width: int, rtol: f
         saveat = diffrax.SaveAt(ts=ts)
         if step_record is not None:
             saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(
-                t0=True, steps=True, fn=lambda t, y, args: step_record(t, y, args))])
+                t0=True, steps=True, fn=step_record)])
         sol = diffrax.diffeqsolve(
             term, solver, t0, ts[-1], dt0, y0, args=params, saveat=saveat,
             stepsize_controller=controller, max_steps=max_steps, throw=False)

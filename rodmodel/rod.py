@@ -620,3 +620,9 @@ def budget_record(t_s, y_s, p: RodParams):
     (W, J), at scaled time t_s (the integrator's step records)."""
     b = budget(t_s * p.t_scale, y_s, p)
     return jnp.stack([b[k] for k in POWER_KEYS + ENERGY_KEYS])
+
+
+def budget_of_records(t, values) -> dict:
+    """The dict of `budget_record` rows: "t" (m,) and one (m,) array per key of
+    POWER_KEYS + ENERGY_KEYS from values (m, 7)."""
+    return dict(t=t, **{k: values[:, i] for i, k in enumerate(POWER_KEYS + ENERGY_KEYS)})

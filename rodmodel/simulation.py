@@ -144,8 +144,7 @@ def budget_at(scene: Scene, t: np.ndarray, states: np.ndarray) -> dict:
 
     p = rod.make_params(scene)
     out = np.asarray(_budget_records()(jnp.asarray(t), jnp.asarray(states), p))
-    return dict(t=np.asarray(t), **{k: out[:, i] for i, k in
-                                    enumerate(rod.POWER_KEYS + rod.ENERGY_KEYS)})
+    return rod.budget_of_records(np.asarray(t), out)
 
 
 @functools.cache
@@ -291,8 +290,7 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
                         & (t_steps > budget_end[b] + 1e-9 * dt_out))
                 if stop[b] >= 0:
                     done &= t_steps <= ts[stop[b]] * (1 + 1e-12)
-                budget[b].append(dict(t=t_steps[done], **{
-                    k: vals[done, i] for i, k in enumerate(rod.POWER_KEYS + rod.ENERGY_KEYS)}))
+                budget[b].append(rod.budget_of_records(t_steps[done], vals[done]))
                 budget_end[b] = t_steps[done][-1] if done.any() else budget_end[b]
         if bar:
             if B == 1:  # a batch's members roll at their own speeds

@@ -175,7 +175,7 @@ def test_energy_is_conserved_without_damping_friction_or_stimulus():
 def test_power_budget_closes(response_time, law, bending_viscosity, bending_elasticity, lag):
     """Rolling under light with damping, friction and (optionally) a response lag: the
     change of kinetic + elastic + gravitational energy equals the time integral of the
-    stimulus power minus viscous dissipation plus the ground's power (rod.power_budget,
+    stimulus power minus viscous dissipation plus the ground's power (rod.budget,
     computed independently of the integrator at the end of each step). With the finite
     section law the stiffness moves with the field, and the stimulus power includes
     the elastic energy that change puts in. With bending viscosity and elasticity
