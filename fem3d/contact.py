@@ -267,12 +267,19 @@ class ContactSurface:
         g_full[cand] = np.asarray(g)[:nc]
         return R, Kd, tau_full, p_full, g_full
 
+    def _lumped(self, per_facet) -> np.ndarray:
+        """(nf,) facet totals shared equally by each facet's four nodes: (n_nodes,)."""
+        share = np.repeat(per_facet[:, None], 4, axis=1) / 4
+        return np.bincount(self.quads.ravel(), weights=share.ravel(),
+                           minlength=self.ndof // 3)
+
+    def nodal_force(self, p) -> np.ndarray:
+        """The ground's normal load (n_nodes,) (N) of pressures p (nf, npts), lumped to
+        the facet nodes: where the rod stands (`rodmodel.measures.feet`)."""
+        return self._lumped((p * self.w).sum(axis=1))
+
     def nodal_pressure(self, p) -> np.ndarray:
         """Contact pressure (n_nodes,) (Pa) averaged to the facet nodes
         (area-weighted), for output."""
-        n = self.ndof // 3
-        force = np.repeat((p * self.w).sum(axis=1)[:, None], 4, axis=1) / 4
-        area = np.repeat(self.w.sum(axis=1)[:, None], 4, axis=1) / 4
-        F = np.bincount(self.quads.ravel(), weights=force.ravel(), minlength=n)
-        A = np.bincount(self.quads.ravel(), weights=area.ravel(), minlength=n)
-        return np.where(A > 0, F / np.maximum(A, 1e-300), 0.0)
+        A = self._lumped(self.w.sum(axis=1))
+        return np.where(A > 0, self.nodal_force(p) / np.maximum(A, 1e-300), 0.0)

@@ -465,6 +465,14 @@ class DynamicModel:
         m = self.node_mass.reshape(self.n_layers, self.n_section_nodes)
         return np.einsum("ln,lni->li", m, x) / m.sum(axis=1)[:, None]
 
+    def layer_loads(self, pressure) -> np.ndarray:
+        """The ground's normal load (n_layers,) (N) on each node layer, from the contact
+        pressures (nf, npts) of a state; zeros without contact."""
+        if self.contact is None or pressure is None:
+            return np.zeros(self.n_layers)
+        f = self.contact.nodal_force(np.asarray(pressure))
+        return f.reshape(self.n_layers, self.n_section_nodes).sum(axis=1)
+
     def spin(self, u, v) -> float:
         """Mean angular velocity (rad/s) about the rod axis over the node layers."""
         x = self.positions(u).reshape(self.n_layers, self.n_section_nodes, 3)

@@ -553,7 +553,8 @@ def simulate(scene: Scene, mesh=None, progress: bool = False, out=None,
                    time_solve_s=stats.time_solve, time_eigenstrain_s=stats.time_eps,
                    final_time_step_s=ctrl.dt))
     if len(res.t) >= 2:
-        res.measures = rolling_measures(res.t, res.x, scene, spin=res.spin_rate)
+        res.measures = rolling_measures(res.t, res.x, scene, spin=res.spin_rate,
+                                        ground_load=model.layer_loads(state.pressure))
     res.final_state = state
     res.model = model
     if out is not None:

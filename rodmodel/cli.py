@@ -102,6 +102,7 @@ def cmd_steady(args) -> int:
     _enable_compilation_cache()
     import json
 
+    from .output import per_turn_note
     from .steady import solve_steady
 
     scene = _scene(args)
@@ -165,6 +166,7 @@ def cmd_steady(args) -> int:
               f"  radius of curv.  {m['radius_of_curvature'] * 1e3:.4g} mm\n"
               f"  lift             {m['lift'] * 1e3:.3g} mm (highest point above a lying "
               f"rod's axis)\n"
+              f"  rolling per turn {per_turn_note(m)}\n"
               f"  fastest growth   {sol.growth_rate:.3g} /s (stable: no mode grows e-fold "
               f"within the run's {scene.run.duration:g} s)\n"
               f"  settling time    {m['settling_time']:.3g} s (slowest mode's decay)")

@@ -35,9 +35,12 @@ def default_directory() -> Path:
 
 
 def enable(directory: str | os.PathLike | None = None,
-           min_compile_seconds: float = 1.0) -> Path:
+           min_compile_seconds: float = 0.5) -> Path:
     """Cache every compilation that took over ``min_compile_seconds`` in ``directory``
-    (default: `default_directory()`), for this and later processes. Call it before the
+    (default: `default_directory()`), for this and later processes (0.5 s, not JAX's
+    1 s: the ground loads of a run's last state, `rodmodel.rod.ground_load`, compile in
+    0.7 s, which a warm light-angle run paid every time, 1.0-1.5 s of its 11-13 s wall,
+    2026-12-24). Call it before the
     first run: ``EQX_ON_ERROR`` is read when equinox is imported, so if it already is
     (with its default), the rod model's chunks stay uncached. A value of
     ``EQX_ON_ERROR`` set by the user is kept."""

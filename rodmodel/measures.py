@@ -8,7 +8,9 @@ section centres). Velocities are measured in the ground plane:
 - heading change: rotation of the ground-projected chord (end to end) about the normal;
 - radius of curvature: circle through the ground-projected centreline (least squares),
   and the 3D radius from the mean bending curvature of the centreline;
-- lift: the centreline's highest point above a lying rod's axis (a folded or arched rod).
+- lift: the centreline's highest point above a lying rod's axis (a folded or arched rod);
+- feet: where the ground carries a curled rod and how far its tangent there is turned
+  from square to the rolling direction (what sets its rolling per turn, v/omega).
 """
 
 from __future__ import annotations
@@ -73,6 +75,57 @@ def lift(points: np.ndarray, scene: Scene) -> float:
     return float(np.max(np.asarray(points) @ n) - scene.rod.radius)
 
 
+def feet(centreline: np.ndarray, ground_load: np.ndarray, direction: np.ndarray,
+         scene: Scene) -> dict:
+    """Where the ground carries the rod, and how its feet are turned.
+
+    centreline (M, 3): lab points from end to end; ground_load (M,): the ground's
+    normal load at each (N, or any weights >= 0); direction (2,): the rolling
+    direction in ground coordinates (`ground_coordinates`).
+
+    A section rolls perpendicular to its own tangent, at its surface speed omega R
+    (R the section radius, omega its spin about the axis). Where the rod stands with
+    its tangent turned by theta from square to the rolling direction, that carries the
+    mass centre at ~omega R cos theta, and a curled rod stands on two feet turned so:
+    the rolling per turn is v / omega ~ R cos theta (the 0.58 x 13 mm rod at the
+    shallow light: theta 65-75 deg, v / omega 0.27-0.45 R; README, "The rod model on
+    the paper's Figs. 9-13").
+
+    Returns (SI): feet_distance (m), the load-weighted mean arc length of the
+    contact from the middle; feet_turn (rad, in [0, pi/2]), theta from the
+    load-weighted mean of |cos theta| along the contact; feet_rolling_per_turn (m),
+    R cos(feet_turn). NaN where nothing touches or the direction is undefined.
+    """
+    x = np.asarray(centreline, float)
+    w = np.maximum(np.asarray(ground_load, float), 0.0)
+    d = np.asarray(direction, float)
+    nan = {"feet_distance": math.nan, "feet_turn": math.nan,
+           "feet_rolling_per_turn": math.nan}
+    if not (w.sum() > 0 and np.all(np.isfinite(d)) and np.linalg.norm(d) > 0):
+        return nan
+    seg = np.linalg.norm(np.diff(x, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s -= 0.5 * s[-1]
+    t = np.gradient(ground_coordinates(x, scene), s, axis=0)
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
+    square = np.array([-d[1], d[0]]) / np.linalg.norm(d)  # the ground's axis of rolling
+    # the nodal loads as the line load they lump (each over half of its two segments),
+    # linear between the points, integrated on a finer grid with a point at the middle:
+    # a uniform load on a straight rod stands at L/4 whatever the points (3 layers of a
+    # coarse 3D mesh: 5L/18 as point loads)
+    lumped = np.gradient(s)
+    lumped[[0, -1]] *= 0.5
+    q = w / lumped
+    fine = np.union1d(np.linspace(s[0], s[-1], 16 * (len(s) - 1) + 1), [0.0])
+    qf = np.interp(fine, s, q)
+    cos_f = np.interp(fine, s, np.abs(t @ square))
+    total = np.trapezoid(qf, fine)
+    cos_turn = float(np.trapezoid(qf * cos_f, fine) / total)
+    return {"feet_distance": float(np.trapezoid(qf * np.abs(fine), fine) / total),
+            "feet_turn": math.acos(min(cos_turn, 1.0)),
+            "feet_rolling_per_turn": scene.rod.radius * cos_turn}
+
+
 def mass_centre(centreline: np.ndarray) -> np.ndarray:
     """(n, 3) mass centres of (n, M, 3) equally spaced points from end to end (the rod
     model's nodes, fem3d's node layers): trapezoid weights, so a shape change alone (a
@@ -83,11 +136,15 @@ def mass_centre(centreline: np.ndarray) -> np.ndarray:
 
 
 def rolling_measures(t: np.ndarray, centreline: np.ndarray, scene: Scene,
-                     window: float | None = None, spin: np.ndarray | None = None) -> dict:
+                     window: float | None = None, spin: np.ndarray | None = None,
+                     ground_load: np.ndarray | None = None) -> dict:
     """The summary figures of a run.
 
     t: (n,) s; centreline: (n, M, 3) lab points along the rod (equal arc-length spacing);
-    spin: optional (n,) angular velocity about the rod axis (rad/s).
+    spin: optional (n,) angular velocity about the rod axis (rad/s), which adds the
+    spin_rate and the rolling_per_turn (m per rad: |steady velocity| / |spin rate|);
+    ground_load: optional (M,) the ground's normal load on the points of the last
+    record (N), which adds the `feet`, taken square to the steady velocity.
     Returns SI values (m/s, rad, m) in a flat dict.
     """
     window = scene.run.steady_window if window is None else window
@@ -116,7 +173,16 @@ def rolling_measures(t: np.ndarray, centreline: np.ndarray, scene: Scene,
     }
     if spin is not None:
         out["spin_rate"] = float(np.mean(spin[sel]))
+        out["rolling_per_turn"] = rolling_per_turn(out["steady_velocity"], out["spin_rate"])
+    if ground_load is not None:
+        out.update(feet(centreline[-1], ground_load, vel, scene))
     return out
+
+
+def rolling_per_turn(velocity: float, spin_rate: float) -> float:
+    """How far the mass centre moves per radian of spin (m): |v| / |omega| (R for a
+    straight rod rolling without slip); nan without spin."""
+    return abs(velocity) / abs(spin_rate) if spin_rate else math.nan
 
 
 def loading_events(scene: Scene) -> list[float]:

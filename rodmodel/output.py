@@ -107,6 +107,16 @@ def plot_run(result, out: Path) -> None:
     plt.close(fig)
 
 
+def per_turn_note(m: dict) -> str:
+    """How far a rod rolls per radian of spin and where it stands, from its measures,
+    e.g. "0.0805 mm per rad of spin; the feet 3.18 mm from the middle, turned 74.4 deg
+    from square: R cos = 0.078 mm" (measures.feet)."""
+    return (f"{m['rolling_per_turn'] * 1e3:.4g} mm per rad of spin; the feet "
+            f"{m['feet_distance'] * 1e3:.3g} mm from the middle, turned "
+            f"{math.degrees(m['feet_turn']):.1f} deg from square: R cos = "
+            f"{m['feet_rolling_per_turn'] * 1e3:.4g} mm")
+
+
 def print_summary(result, out: Path | None = None) -> None:
     m = result.measures
     mm = 1e3
@@ -129,6 +139,8 @@ def print_summary(result, out: Path | None = None) -> None:
         f"lift             {m.get('lift', math.nan) * mm:.3g} mm (highest point above a "
         f"lying rod's axis)",
     ]
+    if math.isfinite(m.get("feet_turn", math.nan)):
+        lines.append(f"rolling per turn {per_turn_note(m)}")
     power = result.summary().get("power_W") if hasattr(result, "mean_power") else None
     if power:
         uw = 1e6

@@ -615,6 +615,22 @@ POWER_KEYS = ("stimulus", "viscous", "contact", "push")
 ENERGY_KEYS = ("kinetic", "elastic", "gravitational")
 
 
+def ground_load(t, y, p: RodParams):
+    """(N+1,) the ground's normal load on each node's patch (N) of an SI state y
+    (N+1, W) at time t (s); zeros where the scene has no ground. Where the rod stands
+    (`measures.feet`)."""
+    if not p.has_ground:
+        return jnp.zeros(p.n + 1)
+    qn = rot.normalize(y[:p.n, Q])
+    R = rot.to_matrix(qn)
+    radius = None  # the section law only where the sections swell: a shorter compile
+    if p.swelling:
+        mean = lagged_eigenstrain(y, p)[0] if p.has_lag else section_law(t, R, p)[0]
+        radius = contact_radius(mean, p)
+    fc, _ = ground_contact(y[:, X], y[:, V], R, y[:p.n, W], p, radius)
+    return fc @ p.normal
+
+
 def budget_record(t_s, y_s, p: RodParams):
     """`budget` of one state as a (7,) vector in the order POWER_KEYS + ENERGY_KEYS
     (W, J), at scaled time t_s (the integrator's step records)."""

@@ -143,22 +143,36 @@ def budget_at(scene: Scene, t: np.ndarray, states: np.ndarray) -> dict:
     from . import rod
 
     p = rod.make_params(scene)
-    out = np.asarray(_budget_records()(jnp.asarray(t), jnp.asarray(states), p))
+    out = np.asarray(_over_records(_si_budget_record)(jnp.asarray(t), jnp.asarray(states), p))
     return rod.budget_of_records(np.asarray(t), out)
 
 
-@functools.cache
-def _budget_records():
-    """rod.budget_record over SI records (t (n,), states (n, N+1, W), params), jitted
-    once: the parameters are an argument, so scenes of one structure share the compile."""
-    import jax
+def ground_load_at(scene: Scene, t: np.ndarray, states: np.ndarray,
+                   params=None) -> np.ndarray:
+    """rod.ground_load of SI states (n, N+1, W) at times t (n,) s: (n, N+1) N.
+    ``params``: the scene's rod.RodParams where the caller has them (default: made)."""
+    import jax.numpy as jnp
 
     from . import rod
 
-    def record(t, y, p):
-        return rod.budget_record(t / p.t_scale, rod.to_scaled(y, p), p)
+    p = rod.make_params(scene) if params is None else params
+    return np.asarray(_over_records(rod.ground_load)(jnp.asarray(t), jnp.asarray(states), p))
 
-    return jax.jit(jax.vmap(record, in_axes=(0, 0, None)))
+
+def _si_budget_record(t, y, p):
+    from . import rod
+
+    return rod.budget_record(t / p.t_scale, rod.to_scaled(y, p), p)
+
+
+@functools.cache
+def _over_records(fn, params_axis=None):
+    """fn(t, y, p) of one SI record, over records (t (n,), states (n, N+1, W)), jitted
+    once per fn: the parameters are an argument (params_axis None: one scene's; 0: a
+    batch's stacked, one per record), so scenes of one structure share the compile."""
+    import jax
+
+    return jax.jit(jax.vmap(fn, in_axes=(0, 0, params_axis)))
 
 
 def simulate(scene: Scene, progress: bool = False, initial=None,
@@ -314,11 +328,15 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
     t_all = np.array(ts)
     Y_all = np.stack(traj, axis=1)  # (B, n, N+1, W)
     N = p0.n
+    kept = [(np.arange(len(t_all)) <= (stop[b] if stop[b] >= 0 else len(t_all) - 1))
+            & (t_all <= run.duration * (1 + 1e-9)) for b in range(B)]
+    last = [int(np.nonzero(k)[0][-1]) for k in kept]
+    # where each member stands at its last record (measures.feet), one call for the batch
+    loads = np.asarray(_over_records(rod.ground_load, 0)(
+        jnp.asarray(t_all[last]), jnp.asarray(Y_all[np.arange(B), last]), P))
     results = []
     for b, scene in enumerate(scenes):
-        last = stop[b] if stop[b] >= 0 else len(t_all) - 1
-        keep = (np.arange(len(t_all)) <= last) & (t_all <= run.duration * (1 + 1e-9))
-        t, Yb = t_all[keep], Y_all[b, keep]
+        t, Yb = t_all[kept[b]], Y_all[b, kept[b]]
         res = RodResult(scene=scene, t=t, x=Yb[:, :, 0:3], v=Yb[:, :, 3:6],
                         q=Yb[:, :N, 6:10], omega=Yb[:, :N, 10:13],
                         lag=Yb[:, :N, 13:16] if p0.has_lag else None, status=status[b],
@@ -329,7 +347,8 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
             kept = joined["t"] <= t[-1] * (1 + 1e-12)
             res.budget = {k: v[kept] for k, v in joined.items()}
         if len(t) >= 2:
-            res.measures = rolling_measures(t, res.x, scene, spin=res.spin)
+            res.measures = rolling_measures(t, res.x, scene, spin=res.spin,
+                                            ground_load=loads[b])
         results.append(res)
     return results
 

@@ -211,7 +211,7 @@ def solve_steady(scene: Scene, guess=None, check_stability: bool = True,
                         residual=res, iterations=k, growth_rate=growth,
                         odd_growth_rate=odd_growth, status=status, z=z,
                         factors=factors[0] if have[0] else None)
-    out.measures = _measures(out) if ok else {}
+    out.measures = _measures(out, p) if ok else {}
     out.run_time = time.perf_counter() - wall
     return out
 
@@ -581,13 +581,17 @@ def _guess_vector(guess, prob: _Problem, p, scene: Scene):
                      f"not {type(guess).__name__}")
 
 
-def _measures(s: SteadyRolling) -> dict:
-    """The steady figures, named as in measures.rolling_measures."""
-    from .measures import circle_radius, curvature_radius_3d, ground_coordinates, lift
+def _measures(s: SteadyRolling, p) -> dict:
+    """The steady figures, named as in measures.rolling_measures (p: the scene's
+    rod.RodParams)."""
+    from .measures import (circle_radius, curvature_radius_3d, feet, ground_coordinates,
+                           lift, rolling_per_turn)
+    from .simulation import ground_load_at
 
     scene = s.scene
     g = ground_coordinates(s.velocity, scene)
     x = s.state[:, :3]
+    load = ground_load_at(scene, np.array([steady_time(scene)]), s.state[None], p)[0]
     return {
         "steady_velocity": float(np.linalg.norm(g)),
         "steady_velocity_vector": g.tolist(),
@@ -596,6 +600,8 @@ def _measures(s: SteadyRolling) -> dict:
         "radius_of_curvature": curvature_radius_3d(x),
         "ground_radius_of_curvature": circle_radius(ground_coordinates(x, scene)),
         "lift": lift(x, scene),
+        "rolling_per_turn": rolling_per_turn(float(np.linalg.norm(g)), s.spin_rate),
+        **feet(x, load, g, scene),
         "growth_rate": s.growth_rate,
         # the slowest excitable mode's decay time: nylon's 6 s is longer than its 3 s
         # run, whose 'steady' 1.393 mm/s is then 4% above the settled 1.338

@@ -36,6 +36,13 @@ def test_compare_unlit_incline_both_models_agree(tmp_path, capsys):
     # tolerance: the sum of the two models' own errors against the closed form (2% + 3%)
     # plus the contact settling at the start, which the two models resolve differently
     assert abs(rows["mean_velocity"]["relative_difference"]) < 0.06
+    # rolling without slip moves the rod R per radian of spin; a straight rod stands on
+    # its whole length under its uniform weight: feet at L/4 from the middle, square to
+    # the rolling direction (the tolerances of the velocities above)
+    for model in ("rod", "fem3d"):
+        assert rows["rolling_per_turn"][model] == pytest.approx(1e-3, rel=0.06)
+        assert rows["feet_distance"][model] == pytest.approx(1e-3, rel=0.06)
+        assert rows["feet_turn"][model] < math.radians(1.0)
     # both power budgets are reported: unlit, nothing drives; the ground does work
     for model in ("rod", "fem3d"):
         assert rows["power_stimulus"][model] == 0.0

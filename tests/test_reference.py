@@ -466,8 +466,9 @@ def test_the_report_names_what_the_rod_model_misses_outside_the_target():
 
 def test_the_report_sets_the_rod_models_spin_beside_the_3d_runs(tmp_path):
     """A point's stored spin is read in rad/s from any unit of angular velocity, and the
-    report prints the rod model's spin beside it with their relative difference, or a
-    dash where the point stores none."""
+    report prints the rod model's spin and rolling per turn beside the 3D run's with
+    their relative differences, or a dash where the point stores no spin, and the rod
+    model's feet turn."""
     from validation.report import markdown
 
     path = tmp_path / "ref.toml"
@@ -483,13 +484,18 @@ def test_the_report_sets_the_rod_models_spin_beside_the_3d_runs(tmp_path):
                 "fem3d_steady_velocity": 1e-3, "rod_vs_fem3d": 0.0,
                 "fem3d_source": "medium", "fem3d_unstable": False, "rod_status": "steady-state",
                 "rod_spin_rate": -4.654, "fem3d_spin_rate": spin3,
-                "rod_vs_fem3d_spin": (4.654 - abs(spin3)) / abs(spin3)}
+                "rod_vs_fem3d_spin": (4.654 - abs(spin3)) / abs(spin3),
+                "rod_rolling_per_turn": 72.3e-6, "fem3d_rolling_per_turn": 0.3841e-3 / abs(spin3),
+                "rod_vs_fem3d_rolling_per_turn": 72.3e-6 * abs(spin3) / 0.3841e-3 - 1,
+                "rod_feet_turn_deg": 76.08}
 
     case = {"figure": "fig11", "scene": "light-angle", "key": "light.angle", "paper": "p",
             "targeted": True, "fem3d_mesh": None,
             "rows": [row(30.0, -4.770), row(45.0, math.nan)]}
     lines = [ln for ln in markdown([case], quick=False).splitlines() if ln.startswith("| ")]
-    assert "spin rod / 3D (rad/s)" in lines[0]
-    assert "| -4.654 / -4.77 (-2.43%) |" in lines[1]
+    assert "spin rod / 3D (rad/s) | per turn rod / 3D (µm/rad) | rod feet turn (deg)" in lines[0]
+    # the 3D rod's 0.3841 mm/s at 4.770 rad/s: 80.52 µm per radian
+    assert "| -4.654 / -4.77 (-2.43%) | 72.3 / 80.52 (-10.21%) | 76.1 |" in lines[1]
     assert len(lines[1].split("|")) == len(lines[0].split("|"))
-    assert "| +0.00% | — | — |" in lines[2] and len(lines[2].split("|")) == len(lines[0].split("|"))
+    assert "| +0.00% | — | — | 76.1 | — |" in lines[2]
+    assert len(lines[2].split("|")) == len(lines[0].split("|"))

@@ -70,6 +70,14 @@ def test_rolls_without_slip_down_an_incline():
     # and it rolls: spin rate matches v / R at the end
     v = np.linalg.norm(np.diff(res.x.mean(axis=1)[-2:], axis=0)) / np.diff(res.t[-2:])[0]
     assert abs(res.spin[-1]) * scene.rod.radius == pytest.approx(v, rel=0.05)
+    # over the summary's window too: R per radian of spin; the straight rod stands on its
+    # whole length under its uniform weight, its feet L/4 from the middle, square to the
+    # rolling direction
+    m = res.measures
+    assert m["rolling_per_turn"] == pytest.approx(scene.rod.radius, rel=0.02)
+    assert m["feet_distance"] == pytest.approx(scene.rod.length / 4, rel=0.02)
+    assert m["feet_turn"] < math.radians(0.5)
+    assert m["feet_rolling_per_turn"] == pytest.approx(scene.rod.radius, rel=1e-4)
 
 
 def test_slides_when_friction_is_far_too_small():

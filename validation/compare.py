@@ -23,7 +23,7 @@ from validation.section import (couple_factors, lag_time, nearest_rotation,
                                 viscous_split_couple)
 
 COMPARED = ("mean_velocity", "steady_velocity", "spin_rate", "heading_change",
-            "radius_of_curvature")
+            "radius_of_curvature", "rolling_per_turn", "feet_distance", "feet_turn")
 POWER = ("stimulus", "viscous", "contact")  # W, averaged over the last steady window
 
 
@@ -501,13 +501,14 @@ def print_shapes(shapes: dict) -> None:
 def print_table(table: dict) -> None:
     units = {"mean_velocity": ("mm/s", 1e3), "steady_velocity": ("mm/s", 1e3),
              "spin_rate": ("rad/s", 1.0), "heading_change": ("deg", 180 / math.pi),
-             "radius_of_curvature": ("mm", 1e3),
+             "radius_of_curvature": ("mm", 1e3), "rolling_per_turn": ("mm/rad", 1e3),
+             "feet_distance": ("mm", 1e3), "feet_turn": ("deg", 180 / math.pi),
              **{f"power_{k}": ("uW", 1e6) for k in POWER}}
-    print(f"{'':22s}{'rod model':>12s}{'fem3d':>12s}{'difference':>12s}")
+    print(f"{'':26s}{'rod model':>12s}{'fem3d':>12s}{'difference':>12s}")
     for k, r in table["rows"].items():
         u, f = units[k]
         d = r["relative_difference"]
-        print(f"{k + ' (' + u + ')':22s}{r['rod'] * f:12.4g}{r['fem3d'] * f:12.4g}"
+        print(f"{k + ' (' + u + ')':26s}{r['rod'] * f:12.4g}{r['fem3d'] * f:12.4g}"
               f"{'' if math.isnan(d) else f'{100 * d:+.1f} %':>12s}")
     print(f"run time: rod {table['rod_run_time_s']:.1f} s, fem3d {table['fem3d_run_time_s']:.1f} s")
 

@@ -48,8 +48,9 @@ import numpy as np
 from rodmodel.scene import Scene, SceneError, display_unit, with_updates
 
 OUTPUTS = ("steady_velocity", "rolling_direction_angle", "mean_velocity", "heading_change",
-           "radius_of_curvature", "lift", "spin_rate", "growth_rate")
-UNITS = ("m/s", "rad", "m/s", "rad", "m", "m", "rad/s", "1/s")
+           "radius_of_curvature", "lift", "spin_rate", "growth_rate", "rolling_per_turn",
+           "feet_distance", "feet_turn")
+UNITS = ("m/s", "rad", "m/s", "rad", "m", "m", "rad/s", "1/s", "m/rad", "m", "rad")
 METHODS = ("steady", "simulate")
 #: steady states a run of the scene reaches (rodmodel.steady.SteadyRolling.status)
 REACHED = ("stable", "drifting")

@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from rodmodel.measures import rolling_per_turn
 from rodmodel.output import jsonable
 from rodmodel.scene import builtin_scene, with_updates
 
@@ -103,14 +104,17 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             r = simulate_fem(with_updates(s, {"fem3d.mesh": fem_mesh}), progress=progress)
             fem.append((r.measures.get("steady_velocity", math.nan),
                         f"{fem_mesh}, run here ({r.status})", False,
-                        r.measures.get("spin_rate", math.nan)))
+                        r.measures.get("spin_rate", math.nan),
+                        r.measures.get("rolling_per_turn", math.nan)))
     else:
         from .reference import load_points, reference_for
 
         points = load_points()
         refs = [reference_for(s, points) for s in scenes]
+        # the 3D rolling per turn on the run's own mesh, as its spin
         fem = [(ref.velocity, f"{ref.label()}, stored {ref.date}", ref.unstable,
-                ref.spin_rate) if ref else (math.nan, "", False, math.nan) for ref in refs]
+                ref.spin_rate, rolling_per_turn(ref.steady_velocity, ref.spin_rate))
+               if ref else (math.nan, "", False, math.nan, math.nan) for ref in refs]
         # a 3D point stored with its track (one that kept changing shape, or took long
         # to settle): the rod model runs the same time from the same start and is
         # compared along it
@@ -121,7 +125,7 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
     rows = []
     for i, value in enumerate(axis.values):
         v, vf = float(base["steady_velocity"][i]), float(fine["steady_velocity"][i])
-        v3, source, unstable, spin3 = fem[i]
+        v3, source, unstable, spin3, per_turn3 = fem[i]
         spin = float(base["spin_rate"][i])
         f_sv = g_sv = tau_sv = v_sv = math.nan
         if section_mesh and not quick and math.isfinite(v3):
@@ -160,6 +164,13 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             # the spins agree, the difference is in the rolling per turn, v / omega
             "rod_spin_rate": spin, "fem3d_spin_rate": spin3,
             "rod_vs_fem3d_spin": relative_difference(abs(spin), abs(spin3)),  # < 0: slower
+            # and how far each rolls per radian of it (m/rad), and the rod's feet
+            # (measures.feet: v / omega ~ R cos of their turn)
+            "rod_rolling_per_turn": float(base["rolling_per_turn"][i]),
+            "fem3d_rolling_per_turn": per_turn3,
+            "rod_vs_fem3d_rolling_per_turn": relative_difference(
+                float(base["rolling_per_turn"][i]), per_turn3),
+            "rod_feet_turn_deg": math.degrees(float(base["feet_turn"][i])),
             # the 3D rod kept changing shape: the rod model along its track instead
             "fem3d_drifting": bool(refs[i] and refs[i].drifting),
             **({f"track_{k}": x for k, x in tracks[i].items()} if i in tracks else {}),
@@ -227,16 +238,21 @@ def markdown(cases: list[dict], quick: bool) -> str:
               "default rod model's, then this one's. *Spin*: the rod model's steady spin "
               "about its axis against the 3D run's, on that run's mesh (not extrapolated): "
               "where the speeds differ and the spins agree, the difference is in how far "
-              "the rod rolls per turn (v / ω), not in the section's couples.", ""]
+              "the rod rolls per turn (v / ω), not in the section's couples. *Per turn*: "
+              "v / ω of each (the 3D run's on its own mesh too). *Feet turn*: θ, how far "
+              "the rod model's tangent where it stands on the ground is turned from square "
+              "to the rolling direction (rodmodel.measures.feet): a curled rod rolls "
+              "v / ω ≈ R cos θ per turn.", ""]
     for c in cases:
         key = c["key"]
         lines += [f"## {c['figure']} ({c['scene']}, varying {key})", "",
                   f"Paper: {c['paper']}.", ""]
         lines += [f"| {key} ({c['rows'][0]['unit']}) | rod v (mm/s) | refined (mm/s) | "
                   "numerical error | 3D v (mm/s) | rod vs 3D | spin rod / 3D (rad/s) | "
+                  "per turn rod / 3D (µm/rad) | rod feet turn (deg) | "
                   "rod + 3D section v (mm/s) [f, g, τ_e ms] | "
                   "its vs 3D | verdict | 3D source |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         outside = []  # the targeted rows outside the target: what the rod model misses
         for r in c["rows"]:
             d = r["rod_vs_fem3d"]
@@ -283,11 +299,17 @@ def markdown(cases: list[dict], quick: bool) -> str:
             spin3 = r.get("fem3d_spin_rate", math.nan)
             spins = "—" if not math.isfinite(spin3) else (
                 f"{r['rod_spin_rate']:.4g} / {spin3:.4g} ({_pct(r['rod_vs_fem3d_spin'])})")
+            turn3 = r.get("fem3d_rolling_per_turn", math.nan)
+            per_turn = "—" if not math.isfinite(turn3) else (
+                f"{1e6 * r['rod_rolling_per_turn']:.4g} / {1e6 * turn3:.4g} "
+                f"({_pct(r['rod_vs_fem3d_rolling_per_turn'])})")
+            feet = r.get("rod_feet_turn_deg", math.nan)
+            feet = "—" if not math.isfinite(feet) else f"{feet:.1f}"
             lines.append(f"| {r[key]:.4g} | {_mm(r['rod_steady_velocity'])} | "
                          f"{_mm(r['rod_refined_steady_velocity'])} | "
                          f"{_pct(r['rod_numerical_error'])} | "
                          f"{'runs away' if r.get('fem3d_unstable') else 'drifts' if r.get('fem3d_drifting') else _mm(r['fem3d_steady_velocity'])}"
-                         f" | {_pct(d)} | {spins} | {sv} | "
+                         f" | {_pct(d)} | {spins} | {per_turn} | {feet} | {sv} | "
                          f"{_pct(r.get('rod_section_viscosity_vs_fem3d', math.nan))} | {verdict} | "
                          f"{r['fem3d_source'] or '—'} |")
         lines += [""]
