@@ -328,15 +328,15 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
     t_all = np.array(ts)
     Y_all = np.stack(traj, axis=1)  # (B, n, N+1, W)
     N = p0.n
-    kept = [(np.arange(len(t_all)) <= (stop[b] if stop[b] >= 0 else len(t_all) - 1))
-            & (t_all <= run.duration * (1 + 1e-9)) for b in range(B)]
-    last = [int(np.nonzero(k)[0][-1]) for k in kept]
+    in_run = [(np.arange(len(t_all)) <= (stop[b] if stop[b] >= 0 else len(t_all) - 1))
+              & (t_all <= run.duration * (1 + 1e-9)) for b in range(B)]
+    last = [int(np.nonzero(k)[0][-1]) for k in in_run]
     # where each member stands at its last record (measures.feet), one call for the batch
     loads = np.asarray(_over_records(rod.ground_load, 0)(
         jnp.asarray(t_all[last]), jnp.asarray(Y_all[np.arange(B), last]), P))
     results = []
     for b, scene in enumerate(scenes):
-        t, Yb = t_all[kept[b]], Y_all[b, kept[b]]
+        t, Yb = t_all[in_run[b]], Y_all[b, in_run[b]]
         res = RodResult(scene=scene, t=t, x=Yb[:, :, 0:3], v=Yb[:, :, 3:6],
                         q=Yb[:, :N, 6:10], omega=Yb[:, :N, 10:13],
                         lag=Yb[:, :N, 13:16] if p0.has_lag else None, status=status[b],
