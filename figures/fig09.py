@@ -9,7 +9,8 @@ from figures.common import curvature_curves
 
 def make(out=Path("figures/out"), quick=False):
     diam = [2.7] if quick else [2.7, 4.2, 5.4]
-    amps = [-0.03, -0.05] if quick else [-0.02, -0.035, -0.05, -0.07, -0.1]
+    # the full amplitudes include those of the stored 3D points (-0.05, -0.08; -0.03 to come)
+    amps = [-0.03, -0.05] if quick else [-0.02, -0.03, -0.05, -0.08, -0.1]
     return curvature_curves("fig09", "thermal-curvature", diam, amps, Path(out), quick,
                             note="paper: v falls with radius of curvature (Fig. 9)")
 
