@@ -150,13 +150,25 @@ def budget_at(scene: Scene, t: np.ndarray, states: np.ndarray) -> dict:
 def ground_load_at(scene: Scene, t: np.ndarray, states: np.ndarray,
                    params=None) -> np.ndarray:
     """rod.ground_load of SI states (n, N+1, W) at times t (n,) s: (n, N+1) N.
-    ``params``: the scene's rod.RodParams where the caller has them (default: made)."""
+    ``params``: the scene's rod.RodParams where the caller has them (default: made).
+    They go in one per record, as a batch's members' do in `simulate_batch`, so that a
+    steady solve and a single run of one structure share one compile."""
+    import jax
     import jax.numpy as jnp
 
     from . import rod
 
     p = rod.make_params(scene) if params is None else params
-    return np.asarray(_over_records(rod.ground_load)(jnp.asarray(t), jnp.asarray(states), p))
+    n = len(t)
+    P = jax.tree.map(lambda a: jnp.stack([a] * n), p)
+    return np.asarray(_ground_loads()(jnp.asarray(t), jnp.asarray(states), P))
+
+
+def _ground_loads():
+    """rod.ground_load over records, one parameter set per record (stacked)."""
+    from . import rod
+
+    return _over_records(rod.ground_load, 0)
 
 
 def _si_budget_record(t, y, p):
@@ -332,8 +344,8 @@ def simulate_batch(scenes: list[Scene], progress: bool = False,
               & (t_all <= run.duration * (1 + 1e-9)) for b in range(B)]
     last = [int(np.nonzero(k)[0][-1]) for k in in_run]
     # where each member stands at its last record (measures.feet), one call for the batch
-    loads = np.asarray(_over_records(rod.ground_load, 0)(
-        jnp.asarray(t_all[last]), jnp.asarray(Y_all[np.arange(B), last]), P))
+    loads = np.asarray(_ground_loads()(jnp.asarray(t_all[last]),
+                                       jnp.asarray(Y_all[np.arange(B), last]), P))
     results = []
     for b, scene in enumerate(scenes):
         t, Yb = t_all[in_run[b]], Y_all[b, in_run[b]]

@@ -590,17 +590,18 @@ def _measures(s: SteadyRolling, p) -> dict:
 
     scene = s.scene
     g = ground_coordinates(s.velocity, scene)
+    speed = float(np.linalg.norm(g))
     x = s.state[:, :3]
     load = ground_load_at(scene, np.array([steady_time(scene)]), s.state[None], p)[0]
     return {
-        "steady_velocity": float(np.linalg.norm(g)),
+        "steady_velocity": speed,
         "steady_velocity_vector": g.tolist(),
         "rolling_direction_angle": math.atan2(g[1], g[0]),
         "spin_rate": s.spin_rate,
         "radius_of_curvature": curvature_radius_3d(x),
         "ground_radius_of_curvature": circle_radius(ground_coordinates(x, scene)),
         "lift": lift(x, scene),
-        "rolling_per_turn": rolling_per_turn(float(np.linalg.norm(g)), s.spin_rate),
+        "rolling_per_turn": rolling_per_turn(speed, s.spin_rate),
         **feet(x, load, g, scene),
         "growth_rate": s.growth_rate,
         # the slowest excitable mode's decay time: nylon's 6 s is longer than its 3 s

@@ -126,7 +126,7 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
     for i, value in enumerate(axis.values):
         v, vf = float(base["steady_velocity"][i]), float(fine["steady_velocity"][i])
         v3, source, unstable, spin3, per_turn3 = fem[i]
-        spin = float(base["spin_rate"][i])
+        spin, per_turn = float(base["spin_rate"][i]), float(base["rolling_per_turn"][i])
         f_sv = g_sv = tau_sv = v_sv = math.nan
         if section_mesh and not quick and math.isfinite(v3):
             from rodmodel.scene import scene_to_toml
@@ -166,10 +166,8 @@ def run_case(case: Case, quick: bool = False, fem_mesh: str | None = None,
             "rod_vs_fem3d_spin": relative_difference(abs(spin), abs(spin3)),  # < 0: slower
             # and how far each rolls per radian of it (m/rad), and the rod's feet
             # (measures.feet: v / omega ~ R cos of their turn)
-            "rod_rolling_per_turn": float(base["rolling_per_turn"][i]),
-            "fem3d_rolling_per_turn": per_turn3,
-            "rod_vs_fem3d_rolling_per_turn": relative_difference(
-                float(base["rolling_per_turn"][i]), per_turn3),
+            "rod_rolling_per_turn": per_turn, "fem3d_rolling_per_turn": per_turn3,
+            "rod_vs_fem3d_rolling_per_turn": relative_difference(per_turn, per_turn3),
             "rod_feet_turn_deg": math.degrees(float(base["feet_turn"][i])),
             # the 3D rod kept changing shape: the rod model along its track instead
             "fem3d_drifting": bool(refs[i] and refs[i].drifting),
